@@ -1,0 +1,65 @@
+"""Quadratic control Lyapunov functions V(x) = 0.5 x'Px, eq. (20), and the Schur complement M, eq. (26)."""
+import numpy as np
+import scipy.linalg
+
+
+def check_spd(P, name='P') -> np.ndarray:
+    """P as a float array, or ValueError if it is not a symmetric positive definite square matrix."""
+    P = np.asarray(P, dtype=float)
+    if P.ndim != 2 or P.shape[0] != P.shape[1]:
+        raise ValueError(f'{name} must be a square matrix, got shape {P.shape}')
+    if not np.all(np.isfinite(P)):
+        raise ValueError(f'{name} must be finite, got {P}')
+    scale = max(np.max(np.abs(P)), 1e-300)
+    if np.max(np.abs(P - P.T)) > 1e-9 * scale:
+        raise ValueError(f'{name} must be symmetric, got {P}')
+    if np.linalg.eigvalsh(0.5 * (P + P.T))[0] <= 0.0:
+        raise ValueError(f'{name} must be positive definite, got eigenvalues {np.linalg.eigvalsh(P)}')
+    return 0.5 * (P + P.T)
+
+
+def _weight(W, size, name):
+    W = np.eye(size) if W is None else np.atleast_2d(np.asarray(W, dtype=float))
+    if W.shape != (size, size):
+        raise ValueError(f'{name} must be ({size}, {size}), got shape {W.shape}')
+    return W
+
+
+def lqr(model, Q=None, R=None) -> np.ndarray:
+    """P of V(x) = 0.5 x'Px, eq. (20): the continuous Riccati solution at hover.
+
+    Q (n, n) and R (m, m) default to identity (the paper gives none).
+    Returns P (n, n), checked symmetric positive definite.
+    """
+    A, B = model.linearize()
+    Q = _weight(Q, model.n, 'Q')
+    R = check_spd(_weight(R, model.m, 'R'), 'R')
+    P = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    return check_spd(P, 'P (Riccati solution)')
+
+
+def lqr_gain(model, P, R=None) -> np.ndarray:
+    """LQR feedback K = R^-1 B'P (m, n) at hover: u = u_eq - K (x - x_eq)."""
+    _, B = model.linearize()
+    R = _weight(R, model.m, 'R')
+    return np.linalg.solve(R, B.T @ P)
+
+
+def schur_complement(P, T) -> np.ndarray:
+    """M (k, k), eq. (26): min over the non-translational state of V, as a quadratic in the translation.
+
+    For x = T z + N w with N spanning the complement of col(T),
+    min_w 0.5 x'Px = 0.5 z'Mz with M = T'PT - T'PN (N'PN)^-1 N'PT;
+    for a selection T this is Paa - Pab Pbb^-1 Pab'.
+    """
+    P = check_spd(P)
+    T = np.asarray(T, dtype=float)
+    if T.ndim != 2 or T.shape[0] != P.shape[0] or np.linalg.matrix_rank(T) != T.shape[1]:
+        raise ValueError(f'T must be ({P.shape[0]}, k) of full column rank, got shape {T.shape}')
+    N = scipy.linalg.null_space(T.T)
+    H = T.T @ P @ T
+    if N.shape[1] == 0:
+        return H
+    C = T.T @ P @ N
+    M = H - C @ np.linalg.solve(N.T @ P @ N, C.T)
+    return 0.5 * (M + M.T)

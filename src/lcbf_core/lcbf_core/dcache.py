@@ -1,0 +1,109 @@
+"""D(q) = min(b, min_obs m(q_obs - q)) - eps, eq. (11), cached per lattice point.
+
+D depends on the map only, so it is computed once per lattice point, lazily,
+and kept in chunks of CHUNK^k points keyed by chunk index.  Only cubes whose
+inflated box is within `reach` of q can give m < b, and the world's spatial
+index finds those, so the cost per point does not grow with the map.  A map
+change clears only the points within reach of the changed cubes.
+"""
+import itertools
+from collections import OrderedDict
+
+import numpy as np
+
+from .margin import BoxMargin
+
+CHUNK = 16
+
+
+class DCache:
+    """D(q) on the lattice q = index * dq for one world, margin matrix M (k, k), b, eps, robot radius."""
+
+    def __init__(self, world, M, b, eps, dq, robot_radius, max_chunks=4096):
+        self.world = world
+        self.margin = BoxMargin(M)
+        self.b, self.eps, self.dq, self.robot_radius = float(b), float(eps), float(dq), float(robot_radius)
+        self.k = M.shape[0]
+        # m(dq) >= 0.5 lambda_min(M) |gap|^2, so cubes farther than reach have m >= b.
+        self.reach = float(np.sqrt(2.0 * self.b / np.linalg.eigvalsh(M)[0]))
+        self.max_chunks = max_chunks
+        self._chunks = OrderedDict()
+        self.points_computed = 0
+
+    def compute(self, q):
+        """D (K,) at lattice positions q (K, k) from the world, uncached: eq. (11)."""
+        D = np.full(len(q), self.b)
+        near = self.world.query_box(q.min(axis=0), q.max(axis=0), margin=self.robot_radius + self.reach)
+        if len(near):
+            centers, half = self.world.centers[near], self.world.sizes[near] / 2 + self.robot_radius
+            delta = centers[None, :, :] - q[:, None, :]                        # (K, J, k)
+            gap = np.maximum(np.abs(delta) - half[None, :, None], 0.0)
+            close = np.einsum('kjd,kjd->kj', gap, gap) <= self.reach ** 2     # others give m >= b
+            rows, cols = np.nonzero(close)
+            if len(rows):
+                m = self.margin(delta[rows, cols], half[cols])
+                np.minimum.at(D, rows, m)
+        self.points_computed += len(q)
+        return np.minimum(D, self.b) - self.eps
+
+    def _pieces(self, lo, hi):
+        """(chunk key, slice in chunk, slice in box) for the chunks covering lattice box lo..hi."""
+        ranges = [range(a // CHUNK, b // CHUNK + 1) for a, b in zip(lo, hi)]
+        for key in itertools.product(*ranges):
+            start = np.maximum(lo, np.array(key) * CHUNK)
+            stop = np.minimum(hi + 1, (np.array(key) + 1) * CHUNK)
+            in_chunk = tuple(slice(s - c * CHUNK, e - c * CHUNK) for s, e, c in zip(start, stop, key))
+            in_box = tuple(slice(s - l, e - l) for s, e, l in zip(start, stop, lo))
+            yield key, in_chunk, in_box
+
+    def _chunk(self, key):
+        chunk = self._chunks.get(key)
+        if chunk is None:
+            chunk = self._chunks[key] = np.full((CHUNK,) * self.k, np.nan)
+            if len(self._chunks) > self.max_chunks:
+                self._chunks.popitem(last=False)
+        else:
+            self._chunks.move_to_end(key)
+        return chunk
+
+    def lookup(self, lo, hi, needed):
+        """D on the lattice box lo..hi, computed where `needed` (box-shaped bool) and not yet cached.
+
+        Entries neither needed nor cached are NaN.
+        """
+        pieces = list(self._pieces(lo, hi))
+        D = np.empty(tuple(hi - lo + 1))
+        for key, in_chunk, in_box in pieces:
+            D[in_box] = self._chunk(key)[in_chunk]
+        missing = needed & np.isnan(D)
+        if missing.any():
+            idx = np.argwhere(missing)
+            D[missing] = self.compute((idx + lo) * self.dq)
+            for key, in_chunk, in_box in pieces:
+                self._chunk(key)[in_chunk] = D[in_box]
+        return D
+
+    def at(self, index):
+        """D at one lattice index (k,)."""
+        index = np.asarray(index)
+        return float(self.lookup(index, index, np.ones((1,) * self.k, bool)).reshape(-1)[0])
+
+    def invalidate(self, centers, sizes):
+        """Forget D near cubes (centers (N, k), sizes (N,)) that were added or removed."""
+        for c, s in zip(np.atleast_2d(centers), np.atleast_1d(sizes)):
+            extent = s / 2 + self.robot_radius + self.reach
+            lo = np.floor((c - extent) / self.dq).astype(int)
+            hi = np.ceil((c + extent) / self.dq).astype(int)
+            for key, in_chunk, _ in self._pieces(lo, hi):
+                if key in self._chunks:
+                    self._chunks[key][in_chunk] = np.nan
+
+    def set_world(self, world):
+        """Switch to `world`, invalidating only around the cubes that differ; returns how many differ."""
+        old, new = set(self.world.keys()), set(world.keys())
+        changed = list(old ^ new)
+        self.world = world
+        if changed:
+            arr = np.array(changed)
+            self.invalidate(arr[:, :self.k], arr[:, self.k])
+        return len(changed)

@@ -1,0 +1,167 @@
+"""The Lyapunov-based CBF safety filter, Algorithm 1.
+
+Shifted CBFs h_q(x) = D(q) - V(x - Tq) (10) on the world-fixed lattice; every
+switch period the active q_j = argmax h_q(x) (III.B); each step the CBF-QP
+(18) keeps u closest to u_nom subject to Lf h_j + Lg h_j u >= -gamma h_j.
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import clf
+from .dcache import DCache
+from .lattice import Lattice
+from .qp import make_solver
+
+OK = 'ok'
+FALLBACK_INFEASIBLE = 'fallback_infeasible'
+FALLBACK_OUTSIDE = 'fallback_outside'
+INVALID_INPUT = 'invalid_input'
+
+
+@dataclass
+class FilterOutput:
+    """One step's result.
+
+    u (m,) the safe input; h = h_j(x) of the active CBF; q (k,) the active lattice point;
+    status one of 'ok', 'fallback_infeasible', 'fallback_outside', 'invalid_input';
+    n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 at the last switch;
+    switched: whether this step re-selected q; constraint_residual: Lf h + Lg h u + gamma h
+    (>= 0 when the CBF condition holds).
+    """
+
+    u: np.ndarray
+    h: float
+    q: np.ndarray
+    status: str
+    n_candidates: int
+    switched: bool
+    constraint_residual: float
+
+
+def _positive(name, value):
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
+    return float(value)
+
+
+class LyapunovCBFFilter:
+    """Safety filter for `model` with CLF V(x) = 0.5 x'Px among the cubes of `world`.
+
+    b: CLF level bound; dq: lattice step (m); robot_radius (m); gamma: CBF rate in
+    alpha(h) = gamma h; eps: strictness margin in D(q) (11); switch_period: time
+    between re-selections of q (s), never below dt_min; qp_solver: 'closed_form'
+    or 'proxsuite'; R: the LQR input weight behind P, for the fallback law
+    (default identity, as clf.lqr).
+    """
+
+    def __init__(self, model, P, world, b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3,
+                 switch_period=0.01, dt_min=1e-3, qp_solver='closed_form', R=None):
+        self.model = model
+        self.b = _positive('b', b)
+        self.dq = _positive('dq', dq)
+        self.gamma = _positive('gamma', gamma)
+        self.eps = _positive('eps', eps)
+        if self.eps >= self.b:
+            raise ValueError(f'eps must be below b={self.b}, got {eps!r}')
+        if not (isinstance(robot_radius, (int, float)) and math.isfinite(robot_radius) and robot_radius >= 0):
+            raise ValueError(f'robot_radius must be a non-negative finite number, got {robot_radius!r}')
+        self.dt_min = _positive('dt_min', dt_min)
+        self.switch_period = _positive('switch_period', switch_period)
+        if self.switch_period < self.dt_min:
+            raise ValueError(f'switch_period must be at least dt_min={self.dt_min}, got {switch_period!r}')
+        P = np.asarray(P, dtype=float)
+        if P.shape != (model.n, model.n):
+            raise ValueError(f'P must be ({model.n}, {model.n}) for model {model.name}, got shape {P.shape}')
+        try:
+            self.P = clf.check_spd(P, 'P')
+        except ValueError as e:
+            raise ValueError(f'P: {e}') from None
+        if world.k != model.k:
+            raise ValueError(f'world must be {model.k}-dimensional for model {model.name}, got {world.k}')
+        self.T = model.T
+        self.M = clf.schur_complement(self.P, self.T)
+        self.K_lqr = clf.lqr_gain(model, self.P, R)
+        self.lattice = Lattice(self.P, self.T, self.b, self.dq)
+        self.cache = DCache(world, self.M, self.b, self.eps, self.dq, float(robot_radius))
+        self._solve = make_solver(qp_solver, model.m)
+        self.active = None          # lattice index (k,) of q_j
+        self.last_switch = None
+        self.n_candidates = 0
+
+    @property
+    def world(self):
+        return self.cache.world
+
+    def set_world(self, world):
+        """Apply a new map online; D(q) is recomputed only near cubes that changed. Returns that count."""
+        if world.k != self.model.k:
+            raise ValueError(f'world must be {self.model.k}-dimensional, got {world.k}')
+        return self.cache.set_world(world)
+
+    def reset(self):
+        """Forget the active CBF (e.g. after the robot was moved); the next step switches."""
+        self.active, self.last_switch = None, None
+
+    def step(self, t, x, u_nom) -> FilterOutput:
+        """Safe input for state x (n,) and nominal u_nom (m,) at time t (s). Never raises on numbers."""
+        x = np.asarray(x, dtype=float).reshape(self.model.n)
+        u_nom = np.asarray(u_nom, dtype=float).reshape(self.model.m)
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u_nom)) and math.isfinite(t)):
+            return self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, False, math.nan)
+        with np.errstate(all='ignore'):
+            out = self._step(t, x, u_nom)
+        if not (np.all(np.isfinite(out.u))):
+            return self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, out.switched, math.nan)
+        return out
+
+    def _step(self, t, x, u_nom):
+        switched = False
+        if self.active is None or self.last_switch is None or t < self.last_switch \
+                or t - self.last_switch >= self.switch_period - 1e-9:
+            switched = True
+            self.last_switch = t
+            if not self._switch(x):
+                return self._fallback(x, FALLBACK_OUTSIDE, switched)
+        q = self.active * self.dq
+        h = self.cache.at(self.active) - self.lattice.V_at(x, q)          # (10)
+        Py = self.P @ (x - self.T @ q)
+        Lf = -float(Py @ self.model.f(x))
+        a = -(Py @ self.model.g(x))                                         # Lg h
+        beta = -self.gamma * h - Lf
+        u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)   # (18)
+        if not feasible:
+            return self._fallback(x, FALLBACK_INFEASIBLE, switched)
+        return self._output(u, h, OK, switched, float(a @ u - beta))
+
+    def _switch(self, x):
+        """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0; False if none."""
+        box = self.lattice.box(x)
+        if box is None:
+            self.n_candidates = 0
+            return False
+        inside = box.values < self.b
+        D = self.cache.lookup(box.lo, box.hi, inside)
+        candidates = inside & (D > 0)
+        self.n_candidates = int(np.count_nonzero(candidates))
+        if self.n_candidates == 0:
+            return False
+        h = np.where(candidates, D - box.values, -np.inf)
+        self.active = box.lo + np.array(np.unravel_index(np.argmax(h), h.shape))
+        return True
+
+    def _fallback(self, x, status, switched):
+        """The CLF's own LQR law toward the active q (or the lattice point nearest the state), clipped."""
+        if self.active is None:
+            self.active = np.rint(self.lattice.H_inv @ (self.lattice.TtP @ x) / self.dq).astype(int)
+        q = self.active * self.dq
+        x_eq = self.model.equilibrium(q)
+        u = np.clip(self.model.u_eq - self.K_lqr @ (x - x_eq), self.model.u_min, self.model.u_max)
+        h = self.cache.at(self.active) - self.lattice.V_at(x, q)
+        return self._output(u, h, status, switched, math.nan)
+
+    def _output(self, u, h, status, switched, residual):
+        q = self.active * self.dq if self.active is not None else np.full(self.model.k, np.nan)
+        return FilterOutput(u=u, h=float(h), q=q, status=status, n_candidates=self.n_candidates,
+                            switched=switched, constraint_residual=residual)

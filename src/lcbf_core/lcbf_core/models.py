@@ -1,0 +1,146 @@
+"""Control-affine robot models x' = f(x) + g(x) u, eq. (1), with translational symmetry (2).
+
+Every model gives the drift f(x) (n,), the input matrix g(x) (n, m), the
+embedding T (n, k) of the translation (the position coordinates), the input
+box [u_min, u_max] and the equilibrium (hover) input u_eq.  Constants are
+keyword arguments whose defaults are the paper's values.
+"""
+from dataclasses import dataclass, field
+from typing import Callable, Tuple
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Model:
+    """A control-affine model with translational symmetry, eqs. (1)-(2).
+
+    position_index: the k state indices of the position; T selects them.
+    """
+
+    name: str
+    state_names: Tuple[str, ...]
+    input_names: Tuple[str, ...]
+    position_index: Tuple[int, ...]
+    f: Callable[[np.ndarray], np.ndarray]
+    g: Callable[[np.ndarray], np.ndarray]
+    u_min: np.ndarray
+    u_max: np.ndarray
+    u_eq: np.ndarray
+    params: dict = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def m(self) -> int:
+        return len(self.input_names)
+
+    @property
+    def k(self) -> int:
+        return len(self.position_index)
+
+    @property
+    def T(self) -> np.ndarray:
+        """Embedding matrix T (n, k) of eq. (2): T q puts q into the position slots."""
+        T = np.zeros((self.n, self.k))
+        T[list(self.position_index), range(self.k)] = 1.0
+        return T
+
+    def equilibrium(self, q) -> np.ndarray:
+        """Equilibrium state (n,) at position q (k,): at rest, level."""
+        x = np.zeros(self.n)
+        x[list(self.position_index)] = q
+        return x
+
+    def dynamics(self, x, u) -> np.ndarray:
+        """x' = f(x) + g(x) u, eq. (1)."""
+        return self.f(x) + self.g(x) @ u
+
+    def linearize(self, x=None, u=None, step=1e-6):
+        """Jacobians (A, B) of eq. (1) at (x, u) (default: hover at the origin), central differences."""
+        x = np.zeros(self.n) if x is None else np.asarray(x, float)
+        u = self.u_eq if u is None else np.asarray(u, float)
+        A = np.empty((self.n, self.n))
+        for i in range(self.n):
+            e = np.zeros(self.n)
+            e[i] = step
+            A[:, i] = (self.dynamics(x + e, u) - self.dynamics(x - e, u)) / (2 * step)
+        return A, self.g(x).copy()
+
+
+def planar_two_rotor(gravity=2.0, thrust_max=2.0) -> Model:
+    """Planar two-rotor, eq. (19): x = [px, vx, py, vy, theta, omega], u = [f1, f2] in [0, thrust_max]."""
+
+    def f(x):
+        return np.array([x[1], 0.0, x[3], -gravity, x[5], 0.0])
+
+    def g(x):
+        s, c = np.sin(x[4]), np.cos(x[4])
+        return np.array([[0.0, 0.0], [s, s], [0.0, 0.0], [c, c], [0.0, 0.0], [1.0, -1.0]])
+
+    return Model(
+        name='planar_two_rotor',
+        state_names=('px', 'vx', 'py', 'vy', 'theta', 'omega'),
+        input_names=('f1', 'f2'),
+        position_index=(0, 2),
+        f=f, g=g,
+        u_min=np.zeros(2), u_max=np.full(2, float(thrust_max)),
+        u_eq=np.full(2, gravity / 2.0),
+        params={'gravity': gravity, 'thrust_max': thrust_max},
+    )
+
+
+def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) -> Model:
+    """10-state near-hover quadrotor, eq. (24).
+
+    x = [px, vx, thx, wx, py, vy, thy, wy, pz, vz] (m, m/s, rad, rad/s),
+    u = [ux, uy, uz]: desired pitch and roll (rad, |.| <= tilt_max_deg) and
+    vertical thrust uz in [0.5 g, 1.5 g]; hover uz = g / kT.
+    """
+
+    def f(x):
+        return np.array([
+            x[1], gravity * np.tan(x[2]), -k1 * x[2] + x[3], -k0 * x[2],   # (24a), (24b)
+            x[5], gravity * np.tan(x[6]), -k1 * x[6] + x[7], -k0 * x[6],   # (24c), (24d)
+            x[9], -gravity,                                                # (24e)
+        ])
+
+    g_matrix = np.zeros((10, 3))
+    g_matrix[3, 0] = n0
+    g_matrix[7, 1] = n0
+    g_matrix[9, 2] = kT
+
+    def g(x):
+        return g_matrix
+
+    tilt = np.deg2rad(tilt_max_deg)
+    return Model(
+        name='uav10',
+        state_names=('px', 'vx', 'thx', 'wx', 'py', 'vy', 'thy', 'wy', 'pz', 'vz'),
+        input_names=('ux', 'uy', 'uz'),
+        position_index=(0, 4, 8),
+        f=f, g=g,
+        u_min=np.array([-tilt, -tilt, 0.5 * gravity]),
+        u_max=np.array([tilt, tilt, 1.5 * gravity]),
+        u_eq=np.array([0.0, 0.0, gravity / kT]),
+        params={'k0': k0, 'k1': k1, 'n0': n0, 'kT': kT, 'gravity': gravity,
+                'tilt_max_deg': tilt_max_deg},
+    )
+
+
+_REGISTRY = {'planar_two_rotor': planar_two_rotor, 'uav10': uav10}
+
+
+def get(name: str, **params) -> Model:
+    """The model called `name` ('planar_two_rotor', 'uav10'), constants overridable by keyword."""
+    try:
+        factory = _REGISTRY[name]
+    except KeyError:
+        raise ValueError(f'unknown model {name!r}; known: {sorted(_REGISTRY)}') from None
+    return factory(**params)
+
+
+def names():
+    return sorted(_REGISTRY)

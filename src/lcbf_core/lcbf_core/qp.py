@@ -1,0 +1,89 @@
+"""The CBF-QP (18): min ||u - u_nom||^2 s.t. a'u >= beta, u_min <= u <= u_max.
+
+With one constraint the minimiser is the projection of u_nom onto the box
+intersected with a half-space, u(lam) = clip(u_nom + lam a, u_min, u_max) for
+the smallest lam >= 0 with a'u(lam) >= beta (KKT).  a'u(lam) is piecewise
+linear and non-decreasing in lam, so the exact lam lies on one segment between
+the breakpoints where a coordinate meets its bound.  proxsuite solves the same
+problem (and problems with more constraints) as the reference backend.
+"""
+import numpy as np
+
+
+def max_constraint_value(a, u_min, u_max):
+    """sup over the box of a'u: the problem is feasible iff this is >= beta."""
+    return float(np.where(a > 0, a * u_max, a * u_min).sum())
+
+
+def solve_closed_form(u_nom, a, beta, u_min, u_max):
+    """Exact solution of (18) with one constraint; returns (u, feasible).
+
+    u_nom, a, u_min, u_max (m,), beta float.  When infeasible, returns the box
+    point that maximises a'u (the least violating input) and False.
+    """
+    u0 = np.clip(u_nom, u_min, u_max)
+    if a @ u0 >= beta:
+        return u0, True
+    best = np.where(a > 0, u_max, np.where(a < 0, u_min, u0))
+    if a @ best < beta:
+        return best, False
+    # Breakpoints where coordinate i of u_nom + lam a crosses u_min_i or u_max_i.
+    moving = a != 0
+    am = a[moving]
+    crossings = np.concatenate([(u_min[moving] - u_nom[moving]) / am, (u_max[moving] - u_nom[moving]) / am])
+    lams = np.unique(crossings[crossings > 0])
+    lo_lam, lo_val = 0.0, float(a @ u0)
+    for lam in lams:
+        val = float(a @ np.clip(u_nom + lam * a, u_min, u_max))
+        if val >= beta:
+            # Linear on [lo_lam, lam]: slope is the sum of a_i^2 over coordinates still free there.
+            lam_star = lo_lam + (beta - lo_val) * (lam - lo_lam) / (val - lo_val)
+            return np.clip(u_nom + lam_star * a, u_min, u_max), True
+        lo_lam, lo_val = lam, val
+    return best, True   # past the last breakpoint u(lam) = best, and a'best >= beta
+
+
+class ProxsuiteQP:
+    """(18) with any number of constraints A u >= beta, solved by proxsuite's dense ProxQP.
+
+    The duality-gap check is on: without it ProxQP can report "solved" for a
+    wrong point on small problems.
+    """
+
+    def __init__(self, m, n_constraints=1, eps=1e-10, max_iter=1000):
+        import proxsuite
+        self._proxsuite = proxsuite
+        self.m, self.n_constraints, self.eps, self.max_iter = m, n_constraints, eps, max_iter
+
+    def solve(self, u_nom, A, beta, u_min, u_max):
+        """Returns (u, feasible). A (n_constraints, m) or (m,), beta (n_constraints,) or float."""
+        A = np.atleast_2d(np.asarray(A, float))
+        beta = np.atleast_1d(np.asarray(beta, float))
+        qp = self._proxsuite.proxqp.dense.QP(self.m, 0, A.shape[0] + self.m)
+        qp.settings.eps_abs = self.eps
+        qp.settings.eps_rel = 0.0
+        qp.settings.check_duality_gap = True
+        qp.settings.max_iter = self.max_iter
+        qp.settings.verbose = False
+        C = np.vstack([A, np.eye(self.m)])
+        lower = np.concatenate([beta, u_min])
+        upper = np.concatenate([np.full(len(beta), 1e20), u_max])
+        qp.init(2.0 * np.eye(self.m), -2.0 * np.asarray(u_nom, float), None, None, C, lower, upper)
+        qp.solve()
+        solved = qp.results.info.status == self._proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+        return np.clip(qp.results.x.copy(), u_min, u_max), bool(solved)
+
+
+def make_solver(name, m):
+    """A function (u_nom, a, beta, u_min, u_max) -> (u, feasible) for backend 'closed_form' or 'proxsuite'."""
+    if name == 'closed_form':
+        return solve_closed_form
+    if name == 'proxsuite':
+        backend = ProxsuiteQP(m)
+
+        def solve(u_nom, a, beta, u_min, u_max):
+            if max_constraint_value(a, u_min, u_max) < beta:
+                return np.where(a > 0, u_max, u_min), False
+            return backend.solve(u_nom, a, beta, u_min, u_max)
+        return solve
+    raise ValueError(f"qp_solver must be 'closed_form' or 'proxsuite', got {name!r}")
