@@ -48,13 +48,16 @@ class DCache:
 
     def _pieces(self, lo, hi):
         """(chunk key, slice in chunk, slice in box) for the chunks covering lattice box lo..hi."""
-        ranges = [range(a // CHUNK, b // CHUNK + 1) for a, b in zip(lo, hi)]
-        for key in itertools.product(*ranges):
-            start = np.maximum(lo, np.array(key) * CHUNK)
-            stop = np.minimum(hi + 1, (np.array(key) + 1) * CHUNK)
-            in_chunk = tuple(slice(s - c * CHUNK, e - c * CHUNK) for s, e, c in zip(start, stop, key))
-            in_box = tuple(slice(s - l, e - l) for s, e, l in zip(start, stop, lo))
-            yield key, in_chunk, in_box
+        lo, hi = [int(v) for v in lo], [int(v) for v in hi]
+        axes = []
+        for a, b in zip(lo, hi):
+            axis = []
+            for c in range(a // CHUNK, b // CHUNK + 1):
+                start, stop = max(a, c * CHUNK), min(b + 1, (c + 1) * CHUNK)
+                axis.append((c, slice(start - c * CHUNK, stop - c * CHUNK), slice(start - a, stop - a)))
+            axes.append(axis)
+        for combo in itertools.product(*axes):
+            yield tuple(p[0] for p in combo), tuple(p[1] for p in combo), tuple(p[2] for p in combo)
 
     def _chunk(self, key):
         chunk = self._chunks.get(key)
@@ -72,9 +75,13 @@ class DCache:
         Entries neither needed nor cached are NaN.
         """
         pieces = list(self._pieces(lo, hi))
-        D = np.empty(tuple(hi - lo + 1))
-        for key, in_chunk, in_box in pieces:
-            D[in_box] = self._chunk(key)[in_chunk]
+        if len(pieces) == 1:
+            key, in_chunk, _ = pieces[0]
+            D = self._chunk(key)[in_chunk].copy()
+        else:
+            D = np.empty(tuple(hi - lo + 1))
+            for key, in_chunk, in_box in pieces:
+                D[in_box] = self._chunk(key)[in_chunk]
         missing = needed & np.isnan(D)
         if missing.any():
             idx = np.argwhere(missing)
@@ -85,8 +92,12 @@ class DCache:
 
     def at(self, index):
         """D at one lattice index (k,)."""
-        index = np.asarray(index)
-        return float(self.lookup(index, index, np.ones((1,) * self.k, bool)).reshape(-1)[0])
+        index = [int(i) for i in index]
+        chunk = self._chunk(tuple(i // CHUNK for i in index))
+        local = tuple(i % CHUNK for i in index)
+        if np.isnan(chunk[local]):
+            chunk[local] = self.compute(np.array([index], float) * self.dq)[0]
+        return float(chunk[local])
 
     def invalidate(self, centers, sizes):
         """Forget D near cubes (centers (N, k), sizes (N,)) that were added or removed."""

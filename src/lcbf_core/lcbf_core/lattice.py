@@ -50,17 +50,22 @@ class Lattice:
 
     def values(self, lo, hi, c, d):
         """V(x - Tq) = 0.5 (c - 2 d'q + q'Hq), eq. (40), on the lattice lo..hi, by broadcasting per axis."""
-        axes = []
-        for i in range(self.k):
-            shape = [1] * self.k
-            shape[i] = hi[i] - lo[i] + 1
-            axes.append((np.arange(lo[i], hi[i] + 1) * self.dq).reshape(shape))
+        k = self.k
+        axes = [np.arange(lo[i], hi[i] + 1) * self.dq for i in range(k)]
+
+        def along(i, *dims):        # reshape a 1-D or 2-D term onto the k-D lattice axes `dims`
+            shape = [1] * k
+            for dim in dims:
+                shape[dim] = len(axes[dim])
+            return i.reshape(shape)
+
         V = 0.5 * c
-        for i in range(self.k):
-            V = V + (0.5 * self.H[i, i] * axes[i] - d[i]) * axes[i]
-            for j in range(i + 1, self.k):
-                V = V + self.H[i, j] * axes[i] * axes[j]
-        return np.broadcast_to(V, tuple(hi - lo + 1))
+        for i in range(k):
+            V = V + along((0.5 * self.H[i, i] * axes[i] - d[i]) * axes[i], i)
+        for i in range(k):
+            for j in range(i + 1, k):
+                V = V + along(self.H[i, j] * np.multiply.outer(axes[i], axes[j]), i, j)
+        return V
 
     def V_at(self, x, q):
         """V(x - Tq) for one q (k,), eq. (10)."""

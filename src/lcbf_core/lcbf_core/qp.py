@@ -46,8 +46,9 @@ def solve_closed_form(u_nom, a, beta, u_min, u_max):
 class ProxsuiteQP:
     """(18) with any number of constraints A u >= beta, solved by proxsuite's dense ProxQP.
 
-    The duality-gap check is on: without it ProxQP can report "solved" for a
-    wrong point on small problems.
+    The duality-gap check is on, with the same absolute tolerance: without it
+    ProxQP can report "solved" for a wrong point on small problems, and with its
+    default relative gap tolerance the point is only good to ~1e-7.
     """
 
     def __init__(self, m, n_constraints=1, eps=1e-10, max_iter=1000):
@@ -63,11 +64,14 @@ class ProxsuiteQP:
         qp.settings.eps_abs = self.eps
         qp.settings.eps_rel = 0.0
         qp.settings.check_duality_gap = True
+        qp.settings.eps_duality_gap_abs = self.eps
+        qp.settings.eps_duality_gap_rel = 0.0
+        qp.settings.eps_primal_inf = 1e-14     # feasibility is checked exactly before; do not give up early
         qp.settings.max_iter = self.max_iter
         qp.settings.verbose = False
         C = np.vstack([A, np.eye(self.m)])
         lower = np.concatenate([beta, u_min])
-        upper = np.concatenate([np.full(len(beta), 1e20), u_max])
+        upper = np.concatenate([np.full(len(beta), np.inf), u_max])
         qp.init(2.0 * np.eye(self.m), -2.0 * np.asarray(u_nom, float), None, None, C, lower, upper)
         qp.solve()
         solved = qp.results.info.status == self._proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED

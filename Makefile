@@ -1,0 +1,31 @@
+# One-command set-up, build, tests, demo and benchmarks for the lcbf workspace.
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.requirements-installed
+PACKAGES := src/lcbf_core
+
+# Run the packages from source; the venv's prefix lets ament_index find the ROS messages.
+export PYTHONPATH := $(subst $(eval) ,:,$(addprefix $(CURDIR)/,$(PACKAGES)))
+export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
+
+.PHONY: setup build test bench demo clean
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --disable-pip-version-check -q -r requirements.txt
+	touch $(STAMP)
+
+build: setup
+	$(VENV)/bin/colcon build --base-paths src --build-base build --install-base install
+
+test: setup
+	$(PY) -m pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
+
+bench: setup
+	$(PY) bench/bench_filter.py
+
+clean:
+	rm -rf build install log out

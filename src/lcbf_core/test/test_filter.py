@@ -1,0 +1,158 @@
+"""LyapunovCBFFilter: argument checks, statuses, switching, agreement with Algorithm 1, closed-loop safety."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
+from lcbf_core.reference import ReferenceFilter
+from lcbf_core.sim import rk4_step
+
+EMPTY3 = CubeWorld(np.zeros((0, 3)), np.zeros(0))
+
+
+@pytest.mark.parametrize('kwargs, name', [
+    ({'b': 0.0}, 'b'), ({'b': -1.0}, 'b'), ({'dq': 0.0}, 'dq'), ({'gamma': 0.0}, 'gamma'),
+    ({'eps': 2.0}, 'eps'), ({'eps': 0.0}, 'eps'), ({'robot_radius': -0.1}, 'robot_radius'),
+    ({'switch_period': 1e-4}, 'switch_period'), ({'b': math.nan}, 'b'), ({'qp_solver': 'osqp'}, 'qp_solver'),
+])
+def test_bad_arguments_raise_naming_them(uav, kwargs, name):
+    model, P = uav
+    with pytest.raises(ValueError, match=name):
+        LyapunovCBFFilter(model, P, EMPTY3, **kwargs)
+
+
+def test_bad_P_and_world_raise(uav):
+    model, P = uav
+    with pytest.raises(ValueError, match='P'):
+        LyapunovCBFFilter(model, -P, EMPTY3)
+    with pytest.raises(ValueError, match='P'):
+        LyapunovCBFFilter(model, P[:6, :6], EMPTY3)
+    with pytest.raises(ValueError, match='world'):
+        LyapunovCBFFilter(model, P, CubeWorld(np.zeros((1, 2)), np.ones(1)))
+
+
+@pytest.mark.parametrize('bad', [math.nan, math.inf, -math.inf])
+def test_invalid_input_gives_equilibrium_input(uav, bad):
+    model, P = uav
+    filt = LyapunovCBFFilter(model, P, EMPTY3)
+    x = model.equilibrium([1, 1, 1])
+    x[3] = bad
+    out = filt.step(0.0, x, model.u_eq)
+    assert out.status == 'invalid_input'
+    np.testing.assert_array_equal(out.u, model.u_eq)
+    out = filt.step(0.01, model.equilibrium([1, 1, 1]), np.array([0, bad, 10.0]))
+    assert out.status == 'invalid_input'
+    assert filt.step(0.02, model.equilibrium([1, 1, 1]), model.u_eq).status == 'ok'
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True, width=64), min_size=13, max_size=13))
+def test_step_never_raises_on_numbers(uav, values):
+    model, P = uav
+    filt = LyapunovCBFFilter(model, P, CubeWorld([[2.0, 0, 0]], [1.0]))
+    out = filt.step(0.0, np.array(values[:10]), np.array(values[10:]))
+    assert out.status in ('ok', 'fallback_infeasible', 'fallback_outside', 'invalid_input')
+    assert np.all(np.isfinite(out.u))
+    assert np.all(out.u >= model.u_min - 1e-12) and np.all(out.u <= model.u_max + 1e-12)
+
+
+def test_outside_every_level_set_falls_back_to_clipped_lqr(uav):
+    model, P = uav
+    filt = LyapunovCBFFilter(model, P, EMPTY3)
+    filt.step(0.0, model.equilibrium([0, 0, 0]), model.u_eq)
+    x = model.equilibrium([0, 0, 0])
+    x[1] = 30.0                                   # 30 m/s: V far above b for every q
+    out = filt.step(0.01, x, model.u_eq)
+    assert out.status == 'fallback_outside'
+    K = clf.lqr_gain(model, P)
+    expected = np.clip(model.u_eq - K @ (x - model.equilibrium(out.q)), model.u_min, model.u_max)
+    np.testing.assert_allclose(out.u, expected)
+
+
+def test_infeasible_qp_falls_back_to_clipped_lqr(uav):
+    model, P = uav
+    world = CubeWorld([[3.0, 0.0, 0.0]], [2.0])
+    K = clf.lqr_gain(model, P)
+    rng = np.random.default_rng(0)
+    seen = 0
+    for _ in range(3000):
+        x = model.equilibrium([rng.uniform(-1, 1.5), rng.uniform(-1, 1), rng.uniform(-1, 1)])
+        x += rng.normal(size=10) * np.array([0, 1.5, 0.2, 2, 0, 0.3, 0.05, 0.5, 0, 0.3])
+        filt = LyapunovCBFFilter(model, P, world)
+        out = filt.step(0.0, x, model.u_eq)
+        if out.status == 'fallback_infeasible':
+            seen += 1
+            expected = np.clip(model.u_eq - K @ (x - model.equilibrium(out.q)), model.u_min, model.u_max)
+            np.testing.assert_allclose(out.u, expected)
+        else:
+            assert out.status in ('ok', 'fallback_outside')
+    assert seen > 0
+
+
+def test_switching_at_most_once_per_period(uav, random_world):
+    model, P = uav
+    filt = LyapunovCBFFilter(model, P, random_world(1, n=30, extent=6), switch_period=0.05)
+    x = model.equilibrium([-8, -8, -8])
+    u_nom = np.array([0.1, 0.1, 11.5])
+    last_switch, q = None, None
+    for i in range(200):
+        t = i * 0.01
+        out = filt.step(t, x, u_nom)
+        if out.switched:
+            assert last_switch is None or t - last_switch >= 0.05 - 1e-9
+            last_switch, q = t, out.q
+        else:
+            np.testing.assert_array_equal(out.q, q)
+        x = rk4_step(model, x, out.u, 0.01)
+    assert last_switch is not None
+
+
+@pytest.mark.parametrize('qp_solver', ['closed_form', 'proxsuite'])
+def test_agrees_with_reference_algorithm_1(uav, random_world, qp_solver):
+    model, P = uav
+    world = random_world(2, n=50, extent=7)
+    filt = LyapunovCBFFilter(model, P, world, qp_solver=qp_solver)
+    ref = ReferenceFilter(model, P, world)
+    x = model.equilibrium([-9, -9, -9])
+    rng = np.random.default_rng(3)
+    for i in range(150):
+        u_nom = np.array([rng.uniform(-0.17, 0.17), rng.uniform(-0.17, 0.17), rng.uniform(5, 14)])
+        out = filt.step(i * 0.01, x, u_nom)
+        u_ref, q_ref, h_ref, n_ref, feasible = ref.step(x, u_nom)
+        assert out.n_candidates == n_ref
+        if out.status == 'ok':
+            assert feasible
+            np.testing.assert_allclose(out.q, q_ref, atol=1e-12)
+            assert out.h == pytest.approx(h_ref, abs=1e-9)
+            np.testing.assert_allclose(out.u, u_ref, atol=1e-6)
+            assert out.constraint_residual >= -1e-9
+        x = rk4_step(model, x, out.u, 0.01)
+
+
+@pytest.mark.parametrize('fixture, b, u_push', [
+    ('uav', 1.5, np.array([np.deg2rad(10), 0.0, 9.81 / 0.91])),
+    ('planar', 4.0, np.array([2.0, 0.0])),
+])
+def test_closed_loop_pushing_into_a_cube_never_collides(fixture, b, u_push, request):
+    """Nominal drives straight at a cube; the filter must keep the centre out of the inflated cube."""
+    model, P = request.getfixturevalue(fixture)
+    k = model.k
+    centre = np.zeros(k)
+    centre[0] = 3.0
+    world = CubeWorld([centre], [2.0])
+    filt = LyapunovCBFFilter(model, P, world, b=b)
+    x = model.equilibrium(np.zeros(k))
+    min_gap, h_min = np.inf, np.inf
+    for i in range(800):
+        out = filt.step(i * 0.01, x, u_push)
+        assert out.status == 'ok'
+        h_min = min(h_min, out.h)
+        for _ in range(10):
+            x = rk4_step(model, x, out.u, 0.001)
+            min_gap = min(min_gap, world.distance(x[list(model.position_index)])[0] - 0.2)
+    assert min_gap > 0
+    assert h_min > -1e-6
+    print(f'{fixture}: minimum clearance {min_gap:.3f} m, h_min {h_min:.4f}')

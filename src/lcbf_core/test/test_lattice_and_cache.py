@@ -1,0 +1,122 @@
+"""The q lattice (12)/App. B and the D(q) cache (11) against brute-force enumeration."""
+import numpy as np
+import pytest
+
+from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
+from lcbf_core.dcache import DCache
+from lcbf_core.margin import BoxMargin
+from lcbf_core.reference import candidates
+
+
+def brute_force_candidates(x, P, T, b, dq, world, r, eps, span=40):
+    """Every lattice point in a wide cube around the position, kept if V < b and D > 0, eq. (12)."""
+    margin = BoxMargin(clf.schur_complement(P, T))
+    centre = np.round(T.T @ x / dq).astype(int)
+    k = T.shape[1]
+    grid = np.stack(np.meshgrid(*[np.arange(c - span, c + span + 1) for c in centre], indexing='ij'), -1)
+    q = grid.reshape(-1, k) * dq
+    y = x[None] - q @ T.T
+    V = 0.5 * np.einsum('pi,ij,pj->p', y, P, y)
+    q = q[V < b]
+    D = np.array([min(b, margin(world.centers - p, world.sizes / 2 + r).min()) - eps for p in q])
+    return {tuple(np.round(p / dq).astype(int)) for p in q[D > 0]}
+
+
+def sample_states(model, rng, n, scale):
+    xs = []
+    for _ in range(n):
+        x = model.equilibrium(rng.uniform(-6, 6, model.k))
+        xs.append(x + rng.normal(size=model.n) * scale)
+    return xs
+
+
+@pytest.mark.parametrize('fixture', ['uav', 'planar'])
+def test_candidates_match_brute_force(fixture, request, random_world):
+    model, P = request.getfixturevalue(fixture)
+    b = 1.5 if model.k == 3 else 4.0
+    world = random_world(1, n=40, k=model.k, extent=8)
+    rng = np.random.default_rng(2)
+    filt = LyapunovCBFFilter(model, P, world, b=b)
+    for x in sample_states(model, rng, 8, 0.3):
+        expected = brute_force_candidates(x, P, model.T, b, 0.2, world, 0.2, 1e-3,
+                                          span=25 if model.k == 3 else 60)
+        filt.reset()
+        out = filt.step(0.0, x, model.u_eq)
+        assert out.n_candidates == len(expected)
+        if expected:
+            assert tuple(np.round(out.q / 0.2).astype(int)) in expected
+        qs, _, _ = candidates(x, P, model.T, b, 0.2, world, 0.2, 1e-3)
+        assert {tuple(np.round(q / 0.2).astype(int)) for q in qs} == expected
+
+
+def test_lattice_is_world_fixed(uav):
+    model, P = uav
+    filt = LyapunovCBFFilter(model, P, CubeWorld(np.zeros((0, 3)), np.zeros(0)))
+    for shift in np.linspace(0, 1, 7):
+        out = filt.step(0.0, model.equilibrium([shift, 0.3, -0.1]), model.u_eq)
+        filt.reset()
+        np.testing.assert_allclose(out.q / 0.2, np.round(out.q / 0.2), atol=1e-12)
+
+
+def test_cache_equals_uncached_computation(uav, random_world):
+    model, P = uav
+    M = clf.schur_complement(P, model.T)
+    world = random_world(3, n=80)
+    cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
+    lo, hi = np.array([-10, -5, -3]), np.array([5, 7, 4])
+    D = cache.lookup(lo, hi, np.ones(tuple(hi - lo + 1), bool))
+    grid = np.stack(np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(lo, hi)], indexing='ij'), -1)
+    q = grid.reshape(-1, 3) * 0.2
+    margin = BoxMargin(M)
+    expected = np.array([min(1.5, margin(world.centers - p, world.sizes / 2 + 0.2).min()) - 1e-3 for p in q])
+    np.testing.assert_allclose(D.reshape(-1), expected, atol=1e-12)
+    before = cache.points_computed
+    np.testing.assert_array_equal(cache.lookup(lo, hi, np.ones(tuple(hi - lo + 1), bool)), D)
+    assert cache.points_computed == before     # served from the cache
+
+
+def test_map_change_recomputes_only_near_the_change(uav, random_world):
+    model, P = uav
+    M = clf.schur_complement(P, model.T)
+    world = random_world(4, n=80)
+    cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
+    lo, hi = np.array([-40, -40, -10]), np.array([40, 40, 10])
+    everything = np.ones(tuple(hi - lo + 1), bool)
+    cache.lookup(lo, hi, everything)
+    new_cube = np.array([[3.0, -2.0, 0.5]])
+    bigger = CubeWorld(np.vstack([world.centers[1:], new_cube]), np.r_[world.sizes[1:], 1.0])
+    assert cache.set_world(bigger) == 2
+    before = cache.points_computed
+    D = cache.lookup(lo, hi, everything)
+    recomputed = cache.points_computed - before
+    assert 0 < recomputed < 0.2 * everything.size
+    fresh = DCache(bigger, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi, everything)
+    np.testing.assert_allclose(D, fresh, atol=1e-12)
+
+
+def test_spatial_index_matches_brute_force(random_world):
+    world = random_world(5, n=500, extent=50, size=2.0)
+    rng = np.random.default_rng(6)
+    for _ in range(100):
+        lo = rng.uniform(-50, 50, 3)
+        hi = lo + rng.uniform(0, 8, 3)
+        got = set(world.query_box(lo, hi).tolist())
+        half = world.sizes[:, None] / 2
+        hit = np.all((world.centers - half <= hi) & (world.centers + half >= lo), axis=1)
+        assert got == set(np.nonzero(hit)[0].tolist())
+
+
+def test_cost_per_point_independent_of_map_size(uav, random_world):
+    """The cubes examined for a batch of points depend on the neighbourhood, not on N."""
+    model, P = uav
+    M = clf.schur_complement(P, model.T)
+    small = random_world(7, n=300, extent=15)
+    rng = np.random.default_rng(8)
+    tiles = [small.centers + 30.0 * np.array([i, j, 0]) for i in range(-3, 4) for j in range(-3, 4)]
+    large = CubeWorld(np.vstack(tiles), np.full(300 * 49, 2.0))
+    q = rng.uniform(-5, 5, (50, 3))
+    near_small = small.query_box(q.min(0), q.max(0), margin=3.0)
+    near_large = large.query_box(q.min(0), q.max(0), margin=3.0)
+    assert len(near_small) == len(near_large)
+    np.testing.assert_allclose(DCache(small, M, 1.5, 1e-3, 0.2, 0.2).compute(q),
+                               DCache(large, M, 1.5, 1e-3, 0.2, 0.2).compute(q))
