@@ -69,11 +69,8 @@ class DCache:
             self._chunks.move_to_end(key)
         return chunk
 
-    def lookup(self, lo, hi, needed):
-        """D on the lattice box lo..hi, computed where `needed` (box-shaped bool) and not yet cached.
-
-        Entries neither needed nor cached are NaN.
-        """
+    def lookup(self, lo, hi):
+        """D on the lattice box lo..hi (inclusive), computing the points not cached yet."""
         pieces = list(self._pieces(lo, hi))
         if len(pieces) == 1:
             key, in_chunk, _ = pieces[0]
@@ -82,7 +79,7 @@ class DCache:
             D = np.empty(tuple(hi - lo + 1))
             for key, in_chunk, in_box in pieces:
                 D[in_box] = self._chunk(key)[in_chunk]
-        missing = needed & np.isnan(D)
+        missing = np.isnan(D)
         if missing.any():
             idx = np.argwhere(missing)
             D[missing] = self.compute((idx + lo) * self.dq)

@@ -142,7 +142,8 @@ class LyapunovCBFFilter:
             self.n_candidates = 0
             return False
         inside = box.values < self.b
-        D = self.cache.lookup(box.lo, box.hi, inside)
+        # D for the whole box, not just the ellipsoid: fewer, larger batches as the box moves.
+        D = self.cache.lookup(box.lo, box.hi)
         candidates = inside & (D > 0)
         self.n_candidates = int(np.count_nonzero(candidates))
         if self.n_candidates == 0:

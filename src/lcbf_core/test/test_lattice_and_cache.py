@@ -64,14 +64,14 @@ def test_cache_equals_uncached_computation(uav, random_world):
     world = random_world(3, n=80)
     cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
     lo, hi = np.array([-10, -5, -3]), np.array([5, 7, 4])
-    D = cache.lookup(lo, hi, np.ones(tuple(hi - lo + 1), bool))
+    D = cache.lookup(lo, hi)
     grid = np.stack(np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(lo, hi)], indexing='ij'), -1)
     q = grid.reshape(-1, 3) * 0.2
     margin = BoxMargin(M)
     expected = np.array([min(1.5, margin(world.centers - p, world.sizes / 2 + 0.2).min()) - 1e-3 for p in q])
     np.testing.assert_allclose(D.reshape(-1), expected, atol=1e-12)
     before = cache.points_computed
-    np.testing.assert_array_equal(cache.lookup(lo, hi, np.ones(tuple(hi - lo + 1), bool)), D)
+    np.testing.assert_array_equal(cache.lookup(lo, hi), D)
     assert cache.points_computed == before     # served from the cache
 
 
@@ -81,16 +81,16 @@ def test_map_change_recomputes_only_near_the_change(uav, random_world):
     world = random_world(4, n=80)
     cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
     lo, hi = np.array([-40, -40, -10]), np.array([40, 40, 10])
-    everything = np.ones(tuple(hi - lo + 1), bool)
-    cache.lookup(lo, hi, everything)
+    n_points = int(np.prod(hi - lo + 1))
+    cache.lookup(lo, hi)
     new_cube = np.array([[3.0, -2.0, 0.5]])
     bigger = CubeWorld(np.vstack([world.centers[1:], new_cube]), np.r_[world.sizes[1:], 1.0])
     assert cache.set_world(bigger) == 2
     before = cache.points_computed
-    D = cache.lookup(lo, hi, everything)
+    D = cache.lookup(lo, hi)
     recomputed = cache.points_computed - before
-    assert 0 < recomputed < 0.2 * everything.size
-    fresh = DCache(bigger, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi, everything)
+    assert 0 < recomputed < 0.2 * n_points
+    fresh = DCache(bigger, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi)
     np.testing.assert_allclose(D, fresh, atol=1e-12)
 
 

@@ -1,0 +1,129 @@
+"""Benchmark of LyapunovCBFFilter.step (issue: filter core speed targets).
+
+The 10-state quadrotor with Table I(b) parameters flies a straight corridor
+through a 30 x 30 x 30 m world of 300 random 2 m cubes that crowd the
+corridor, under an LQR nominal chasing a carrot.  The recorded states and
+nominals are then replayed, on one core, through
+  - the filter in the small world,
+  - the filter in a 300 x 300 x 30 m world of the same cubes tiled 10 x 10
+    (100x the cubes at the same density, the trajectory in a middle tile),
+  - the straightforward Algorithm 1 (lcbf_core.reference), every 10th step.
+All figures come from the same run; the targets are ratios and absolute bounds.
+"""
+import argparse
+import gc
+import os
+import sys
+import time
+
+import numpy as np
+
+from lcbf_core import CubeWorld, LyapunovCBFFilter, clf, models
+from lcbf_core.maps import random_cubes
+from lcbf_core.reference import ReferenceFilter
+from lcbf_core.sim import rk4_step
+
+TABLE_I_B = dict(b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3, switch_period=0.01)
+START, GOAL = np.array([2.0, 2.0, 2.0]), np.array([28.0, 27.0, 26.0])
+
+
+def corridor_world(seed):
+    line = START + np.linspace(0, 1, 400)[:, None] * (GOAL - START)
+    centers, sizes = random_cubes(300, 2.0, (np.zeros(3), np.full(3, 30.0)), seed, clear=line,
+                                  clear_radius=0.35)
+    return centers, sizes
+
+
+def record_trajectory(model, P, world, steps):
+    """States and nominals of a closed-loop flight: LQR toward a carrot moving at 1.5 m/s, filtered."""
+    K = clf.lqr_gain(model, P)
+    filt = LyapunovCBFFilter(model, P, world, **TABLE_I_B)
+    direction = (GOAL - START) / np.linalg.norm(GOAL - START)
+    x = model.equilibrium(START)
+    xs, us = [], []
+    for i in range(steps):
+        carrot = np.minimum(START + direction * 1.5 * i * 0.01, GOAL) if i else START
+        u_nom = np.clip(model.u_eq - K @ (x - model.equilibrium(carrot)), model.u_min, model.u_max)
+        xs.append(x.copy())
+        us.append(u_nom)
+        out = filt.step(i * 0.01, x, u_nom)
+        for _ in range(10):
+            x = rk4_step(model, x, out.u, 0.001)
+    return np.array(xs), np.array(us)
+
+
+def time_filter(filt, xs, us, offset):
+    times = np.empty(len(xs))
+    for i, (x, u) in enumerate(zip(xs, us)):
+        x = x.copy()
+        x[list(filt.model.position_index)] += offset
+        t0 = time.perf_counter()
+        filt.step(i * 0.01, x, u)
+        times[i] = time.perf_counter() - t0
+    return times * 1e3
+
+
+def time_reference(ref, xs, us, every):
+    times = []
+    for x, u in zip(xs[::every], us[::every]):
+        t0 = time.perf_counter()
+        ref.step(x, u)
+        times.append(time.perf_counter() - t0)
+    return np.array(times) * 1e3
+
+
+def row(name, t, base=None):
+    p50, p99, mx = np.percentile(t, 50), np.percentile(t, 99), t.max()
+    ratio = '' if base is None else f'{p50 / base:8.2f}x'
+    return f'| {name:<34} | {len(t):5d} | {p50:8.3f} | {p99:8.3f} | {mx:8.3f} | {ratio:>9} |'
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--steps', type=int, default=2500)
+    parser.add_argument('--seed', type=int, default=1)
+    args = parser.parse_args()
+    if hasattr(os, 'sched_setaffinity'):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+
+    model = models.get('uav10')
+    P = clf.lqr(model)
+    centers, sizes = corridor_world(args.seed)
+    small = CubeWorld(centers, sizes, bounds=(np.zeros(3), np.full(3, 30.0)))
+    tiles = [centers + np.array([30.0 * i, 30.0 * j, 0.0]) for i in range(10) for j in range(10)]
+    large = CubeWorld(np.vstack(tiles), np.tile(sizes, 100), bounds=(np.zeros(3), np.array([300.0, 300, 30])))
+    offset = np.array([150.0, 150.0, 0.0])           # the tile at (5, 5)
+
+    xs, us = record_trajectory(model, P, small, args.steps)
+    clearance = small.distance(xs[:, list(model.position_index)]) - TABLE_I_B['robot_radius']
+    gc.collect()
+    t_small = time_filter(LyapunovCBFFilter(model, P, small, **TABLE_I_B), xs, us, np.zeros(3))
+    t_large = time_filter(LyapunovCBFFilter(model, P, large, **TABLE_I_B), xs, us, offset)
+    t_ref = time_reference(ReferenceFilter(model, P, small, **{k: TABLE_I_B[k] for k in
+                                                               ('b', 'dq', 'robot_radius', 'gamma', 'eps')}),
+                           xs, us, every=10)
+    p50_small = np.percentile(t_small, 50)
+
+    print(f'trajectory: {len(xs)} steps of 10 ms, minimum clearance {clearance.min():.3f} m, '
+          f'{np.mean(clearance < 1.0) * 100:.0f}% of steps within 1 m of a cube')
+    print('| case (times in ms)                 | steps |      p50 |      p99 |      max | p50 ratio |')
+    print('|------------------------------------|-------|----------|----------|----------|-----------|')
+    print(row(f'filter, 30 m world, {len(small)} cubes', t_small, p50_small))
+    print(row(f'filter, 300 m world, {len(large)} cubes', t_large, p50_small))
+    print(row('reference Algorithm 1, 30 m world', t_ref, p50_small))
+
+    speedup = np.percentile(t_ref, 50) / p50_small
+    scale = np.percentile(t_large, 50) / p50_small
+    checks = [
+        ('filter p50 <= 0.3 ms', p50_small <= 0.3),
+        ('filter p99 <= 1 ms', np.percentile(t_small, 99) <= 1.0),
+        (f'speed-up over reference >= 30x (got {speedup:.0f}x)', speedup >= 30),
+        (f'300 m world p50 <= 1.3x the 30 m world (got {scale:.2f}x)', scale <= 1.3),
+    ]
+    for text, ok in checks:
+        print(f'{"PASS" if ok else "FAIL"}  {text}')
+    return 0 if all(ok for _, ok in checks) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
