@@ -136,7 +136,11 @@ class LyapunovCBFFilter:
         return self._output(u, h, OK, switched, float(a @ u - beta))
 
     def _switch(self, x):
-        """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0; False if none."""
+        """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0; False if none.
+
+        The active q stays when its h is still the larger: sampling at the switch period can
+        carry V(x - Tq_j) just past b, and dropping q_j then would jump to a far lower h.
+        """
         box = self.lattice.box(x)
         if box is None:
             self.n_candidates = 0
@@ -149,7 +153,12 @@ class LyapunovCBFFilter:
         if self.n_candidates == 0:
             return False
         h = np.where(candidates, D - box.values, -np.inf)
-        self.active = box.lo + np.array(np.unravel_index(np.argmax(h), h.shape))
+        best = np.argmax(h)
+        if self.active is not None:
+            D_active = self.cache.at(self.active)
+            if D_active > 0 and D_active - self.lattice.V_at(x, self.active * self.dq) >= h.flat[best]:
+                return True
+        self.active = box.lo + np.array(np.unravel_index(best, h.shape))
         return True
 
     def _fallback(self, x, status, switched):

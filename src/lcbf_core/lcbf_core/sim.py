@@ -1,4 +1,7 @@
-"""Simulation of the full nonlinear model: fixed-step RK4 and collision checks."""
+"""Simulation of the full nonlinear model: fixed-step RK4, collision checks, the scenario runner."""
+import time
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -9,3 +12,94 @@ def rk4_step(model, x, u, dt):
     k3 = model.dynamics(x + 0.5 * dt * k2, u)
     k4 = model.dynamics(x + dt * k3, u)
     return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+@dataclass
+class ScenarioResult:
+    """Per control step: t (s), state x, input u, nominal u_nom, h, filter status, active q, step time (ms)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    u_nom: np.ndarray
+    h: np.ndarray
+    status: list
+    q: np.ndarray
+    step_ms: np.ndarray
+    reached_goal: bool
+    collided: bool
+    min_clearance_m: float
+    time_to_goal_s: float
+    method: str
+    seed: int
+
+    def summary(self):
+        statuses = np.array(self.status)
+        return {
+            'reached_goal': bool(self.reached_goal),
+            'collided': bool(self.collided),
+            'min_clearance_m': round(float(self.min_clearance_m), 4),
+            'time_to_goal_s': None if not self.reached_goal else round(float(self.time_to_goal_s), 3),
+            'h_min': None if not np.isfinite(self.h).any() else round(float(np.nanmin(self.h)), 5),
+            'filter_step_ms': {name: round(float(np.percentile(self.step_ms, pct)), 4)
+                               for name, pct in (('p50', 50), ('p99', 99), ('max', 100))},
+            'fallback_steps': int(np.sum(statuses != 'ok')),
+            'steps': len(self.t),
+            'method': self.method,
+            'seed': int(self.seed),
+        }
+
+
+def run_scenario(model, world, safety, planner, start, goal, duration, control_period=0.01, dt=1e-3,
+                 robot_radius=0.2, goal_tolerance=0.5, noise=0.0, delay=0.0, seed=0, method='lcbf',
+                 progress=None):
+    """Fly start -> goal for at most `duration` s; stops at the goal or on a collision.
+
+    safety: anything with step(t, x, u_nom) -> (u, h, q, status) fields (LyapunovCBFFilter or a baseline).
+    planner: NominalPlanner with the goal set.  The filter runs every control_period, the input is
+    held in between, and RK4 integrates at dt; the clearance is checked after every RK4 step.
+    noise: standard deviation of the position and velocity measurement noise; delay (s): age of
+    the state the controller sees.  progress(fraction) is called about once a second of sim time.
+    """
+    rng = np.random.default_rng(seed + 7919)
+    substeps = max(1, int(round(control_period / dt)))
+    delay_steps = int(round(delay / control_period))
+    pos = list(model.position_index)
+    x = model.equilibrium(np.asarray(start, float))
+    history = [x.copy()] * (delay_steps + 1)
+    rows = {key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'status', 'q', 'ms')}
+    min_clearance, collided, reached, t_goal = np.inf, False, False, np.nan
+    search = 2.0 + robot_radius
+    n_steps = int(round(duration / control_period))
+    for i in range(n_steps):
+        t = i * control_period
+        measured = history[0] + rng.normal(size=model.n) * noise if noise > 0 else history[0]
+        u_nom = planner.command(measured).u
+        t0 = time.perf_counter()
+        out = safety.step(t, measured, u_nom)
+        rows['ms'].append((time.perf_counter() - t0) * 1e3)
+        for key, value in (('t', t), ('x', x.copy()), ('u', out.u), ('u_nom', u_nom), ('h', out.h),
+                           ('status', out.status), ('q', out.q)):
+            rows[key].append(value)
+        for _ in range(substeps):
+            x = rk4_step(model, x, out.u, dt)
+            clearance = world.distance(x[pos], max_range=search)[0] - robot_radius
+            min_clearance = min(min_clearance, clearance)
+            if clearance <= 0:
+                collided = True
+                break
+        history = history[1:] + [x.copy()]
+        if progress and i % 100 == 0:
+            progress(i / n_steps)
+        if collided:
+            break
+        if np.linalg.norm(x[pos] - goal) <= goal_tolerance:
+            reached, t_goal = True, t + control_period
+            break
+        if not np.all(np.isfinite(x)):
+            break
+    return ScenarioResult(
+        t=np.array(rows['t']), x=np.array(rows['x']), u=np.array(rows['u']), u_nom=np.array(rows['u_nom']),
+        h=np.array(rows['h'], float), status=rows['status'], q=np.array(rows['q']), step_ms=np.array(rows['ms']),
+        reached_goal=reached, collided=collided, min_clearance_m=min_clearance, time_to_goal_s=t_goal,
+        method=method, seed=seed)

@@ -71,10 +71,20 @@ class CubeWorld:
         hit = np.all((c - half <= hi) & (c + half >= lo), axis=1)
         return candidates[hit]
 
-    def distance(self, points) -> np.ndarray:
-        """Euclidean distance (P,) from each point (P, k) to the nearest cube surface (0 inside), brute force."""
+    def distance(self, points, max_range=None) -> np.ndarray:
+        """Euclidean distance (P,) from each point (P, k) to the nearest cube (0 inside).
+
+        With max_range, only cubes within max_range of each point are examined
+        (through the spatial index) and farther answers are capped at max_range.
+        """
         points = np.atleast_2d(np.asarray(points, float))
-        if len(self.sizes) == 0:
+        if max_range is None:
+            return self._distance_to(points, np.arange(len(self.sizes)))
+        return np.array([min(max_range, self._distance_to(p[None], self.query_box(p, p, max_range))[0])
+                         for p in points])
+
+    def _distance_to(self, points, idx):
+        if len(idx) == 0:
             return np.full(len(points), np.inf)
-        gap = np.abs(points[:, None, :] - self.centers[None]) - self.sizes[None, :, None] / 2
+        gap = np.abs(points[:, None, :] - self.centers[idx][None]) - self.sizes[idx][None, :, None] / 2
         return np.linalg.norm(np.maximum(gap, 0.0), axis=2).min(axis=1)
