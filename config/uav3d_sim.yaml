@@ -1,0 +1,41 @@
+# Table I(b): the 10-state quadrotor (24) in a cluttered 30 x 30 x 30 m map.
+# A ROS 2 parameter file: pass it to every node (--ros-args --params-file) and to lcbf-sim --config.
+map_server:
+  ros__parameters:
+    map_file: maps/uav3d_cluttered_a.yaml
+    reveal_radius: 0.0
+planner:
+  ros__parameters:
+    model: uav10
+    grid_cell: 0.5
+    robot_radius: 0.2
+    plan_clearance: 0.5
+    replan_distance: 1.0
+    goal_tolerance: 0.5
+    seed: 0
+safety_filter:
+  ros__parameters:
+    model: uav10
+    b: 1.5
+    dq: 0.2
+    robot_radius: 0.2
+    gamma: 1.0
+    eps: 0.001
+    switch_period: 0.01
+    dt_min: 0.001
+    qp_solver: closed_form
+    state_timeout: 0.05
+sim_plant:
+  ros__parameters:
+    model: uav10
+    start: [2.0, 2.0, 2.0]
+    integration_step: 0.001
+    odom_rate: 100.0
+    noise: 0.0
+    delay: 0.0
+    robot_radius: 0.2
+lcbf_sim:
+  ros__parameters:
+    goal: [27.0, 27.0, 27.0]
+    duration: 150.0
+    seed: 0

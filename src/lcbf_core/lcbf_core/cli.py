@@ -1,0 +1,91 @@
+"""lcbf-sim: fly one scenario in simulation and write summary.json, trajectory.csv, trajectory.png, h.png."""
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from .factory import make_filter, make_planner, world_from
+from .maps import MapError, check_free, load_map
+from .params import ConfigError, load_config
+from .report import write_run
+from .sim import run_scenario
+
+METHODS = ('lcbf', 'cbf_qp', 'apf_cbf_qp')
+
+
+class OneLineParser(argparse.ArgumentParser):
+    def error(self, message):
+        self.exit(2, f'lcbf-sim: error: {message}\n')
+
+
+def parser():
+    p = OneLineParser(prog='lcbf-sim', description=__doc__)
+    p.add_argument('--config', required=True, help='parameter file, e.g. config/uav3d_sim.yaml')
+    p.add_argument('--map', help="map file replacing the config's map")
+    p.add_argument('--start', nargs='+', type=float, metavar='X', help='start position X Y [Z] (m)')
+    p.add_argument('--goal', nargs='+', type=float, metavar='X', help='goal position X Y [Z] (m)')
+    p.add_argument('--seed', type=int, help='seed of the nominal and the noise')
+    p.add_argument('--method', choices=METHODS, default='lcbf', help='safety filter (baselines: planar only)')
+    p.add_argument('--duration', type=float, help='longest flight (s)')
+    p.add_argument('--noise', type=float, help='std. dev. of the measurement noise')
+    p.add_argument('--delay', type=float, help='measurement delay (s)')
+    p.add_argument('--out', required=True, help='output directory')
+    return p
+
+
+def make_safety(method, config, world):
+    if method == 'lcbf':
+        return make_filter(config, world)
+    from .baselines import make_baseline
+    return make_baseline(method, config, world)
+
+
+def run(args):
+    config = load_config(args.config)
+    world = load_map(args.map) if args.map else world_from(config['map_server'])
+    k = world.k
+    sim, scen = config['sim_plant'], config['lcbf_sim']
+    start = np.array(args.start if args.start else sim['start'], float)
+    goal = np.array(args.goal if args.goal else scen['goal'], float)
+    for name, point in (('start', start), ('goal', goal)):
+        if point.shape != (k,):
+            raise ConfigError(f'--{name}: expected {k} coordinates for this {k}-D map, got {len(point)}')
+        check_free(world, point, sim['robot_radius'], name, args.map or config['map_server']['map_file'])
+    seed = scen['seed'] if args.seed is None else args.seed
+    duration = scen['duration'] if args.duration is None else args.duration
+    noise = sim['noise'] if args.noise is None else args.noise
+    delay = sim['delay'] if args.delay is None else args.delay
+    if duration <= 0 or noise < 0 or delay < 0:
+        raise ConfigError('--duration must be positive, --noise and --delay non-negative')
+    safety = make_safety(args.method, config, world)
+    planner = make_planner(config, world, seed=seed)
+    planner.set_goal(goal)
+    progress = None
+    if sys.stderr.isatty():
+        def progress(fraction):
+            print(f'\rlcbf-sim: {fraction * 100:5.1f}% of {duration:.0f} s', end='', file=sys.stderr, flush=True)
+    result = run_scenario(planner.model, world, safety, planner, start, goal, duration,
+                          control_period=config['safety_filter']['switch_period'],
+                          dt=sim['integration_step'], robot_radius=sim['robot_radius'],
+                          goal_tolerance=config['planner']['goal_tolerance'], noise=noise, delay=delay,
+                          seed=seed, method=args.method, progress=progress)
+    if progress:
+        print(file=sys.stderr)
+    return write_run(args.out, planner.model, world, result, start, goal,
+                     title=f'{args.method}, seed {seed}')
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    try:
+        summary = run(args)
+    except (ConfigError, MapError, ValueError) as e:
+        print(f'lcbf-sim: error: {e}', file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,152 @@
+"""The parameters of every node and of lcbf-sim, declared once: name, default, range, unit, meaning.
+
+The config files in config/ are ROS 2 parameter files
+(`node_name: ros__parameters: {...}`); `load_config` reads one, fills the
+defaults and checks every value, so lcbf-sim and the ROS nodes read one
+source of truth.  The ROS nodes declare the same parameters with these
+descriptions and ranges.
+"""
+import math
+import os
+from dataclasses import dataclass
+
+import yaml
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    default: object
+    description: str
+    low: float = None          # inclusive range for numbers, or per element for lists
+    high: float = None
+    choices: tuple = None
+    length: tuple = None       # allowed list lengths
+    read_only: bool = False    # a change at run time would be unsafe
+
+
+MODEL = Param('model', 'uav10', 'robot model: planar_two_rotor, uav10 or tello_translational',
+              choices=('planar_two_rotor', 'uav10', 'tello_translational'), read_only=True)
+RADIUS = Param('robot_radius', 0.2, 'robot radius r (m), Table I', 0.0, 5.0, read_only=True)
+
+SECTIONS = {
+    'map_server': (
+        Param('map_file', '', 'YAML map file (relative paths: to the config file); empty: random map'),
+        Param('random_count', 0, 'cubes of a random map when map_file is empty', 0, 100000),
+        Param('random_size', 2.0, 'edge of the random cubes (m)', 0.01, 100.0),
+        Param('random_seed', 0, 'seed of the random map', 0, 2**31 - 1),
+        Param('bounds_min', [0.0, 0.0, 0.0], 'lower corner of a random map (m)', -1e6, 1e6, length=(2, 3)),
+        Param('bounds_max', [30.0, 30.0, 30.0], 'upper corner of a random map (m)', -1e6, 1e6, length=(2, 3)),
+        Param('reveal_radius', 0.0, 'publish only cubes seen within this distance of the robot (m); 0: all',
+              0.0, 1e6),
+        Param('publish_period', 1.0, 'how often reveal mode checks for newly seen cubes (s)', 0.01, 60.0),
+    ),
+    'planner': (
+        MODEL,
+        Param('grid_cell', 0.5, 'A* grid cell (m), Table I', 0.01, 10.0),
+        RADIUS,
+        Param('plan_clearance', 0.5, 'extra inflation of obstacles for A* beyond the robot radius (m)',
+              0.0, 10.0),
+        Param('replan_distance', 1.0, 'replan when farther than this from the route (m)', 0.01, 100.0),
+        Param('goal_tolerance', 0.5, 'within this distance of the goal, hold it with LQR (m)', 0.01, 100.0),
+        Param('seed', 0, 'seed of the random delta of the nominal (25)', 0, 2**31 - 1),
+        Param('command_period', 0.01, 'period of /cmd/nominal (s)', 0.001, 1.0),
+    ),
+    'safety_filter': (
+        MODEL,
+        Param('b', 1.5, 'CLF level bound b, Table I', 1e-6, 1e6, read_only=True),
+        Param('dq', 0.2, 'lattice step dq (m), Table I', 1e-3, 10.0, read_only=True),
+        RADIUS,
+        Param('gamma', 1.0, 'CBF rate gamma in alpha(h) = gamma h, Table I', 1e-6, 1e6),
+        Param('eps', 1e-3, 'strictness margin eps of D(q), eq. (11)', 1e-9, 1e6, read_only=True),
+        Param('switch_period', 0.01, 'CBF switching and output period dt (s), Table I', 1e-4, 1.0,
+              read_only=True),
+        Param('dt_min', 1e-3, 'lower bound of the switch period (s)', 1e-5, 1.0, read_only=True),
+        Param('qp_solver', 'closed_form', 'QP backend: closed_form or proxsuite',
+              choices=('closed_form', 'proxsuite'), read_only=True),
+        Param('lqr_q_diag', [], 'diagonal of the LQR state weight Q; empty: identity', 1e-9, 1e9,
+              read_only=True),
+        Param('lqr_r_diag', [], 'diagonal of the LQR input weight R; empty: identity', 1e-9, 1e9,
+              read_only=True),
+        Param('state_timeout', 0.05, 'state older than this is stale: fallback (s)', 1e-3, 10.0),
+        Param('nominal_timeout', 0.05, 'nominal older than this is stale: filter hover (s)', 1e-3, 10.0),
+    ),
+    'sim_plant': (
+        MODEL,
+        Param('start', [2.0, 2.0, 2.0], 'initial position, at rest (m)', -1e6, 1e6, length=(2, 3)),
+        Param('integration_step', 1e-3, 'RK4 step (s)', 1e-5, 0.1),
+        Param('odom_rate', 100.0, 'rate of /odom (Hz)', 1.0, 1000.0),
+        Param('noise', 0.0, 'std. dev. of position and velocity noise on /odom', 0.0, 10.0),
+        Param('delay', 0.0, 'age of the state published on /odom (s)', 0.0, 1.0),
+        RADIUS,
+    ),
+    'lcbf_sim': (
+        Param('goal', [27.0, 27.0, 27.0], 'goal position (m)', -1e6, 1e6, length=(2, 3)),
+        Param('duration', 150.0, 'longest flight (s)', 0.01, 1e5),
+        Param('seed', 0, 'seed of the nominal and the noise', 0, 2**31 - 1),
+    ),
+}
+
+
+class ConfigError(ValueError):
+    """A config file or parameter value that cannot be used; the message names file, node and parameter."""
+
+
+def check_value(param, value, where):
+    """The value, type-converted, or ConfigError naming `where`, the parameter and the problem."""
+    label = f'{where}: {param.name}'
+    default = param.default
+    if isinstance(default, list):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f'{label}: expected a list of numbers, got {value!r}')
+        if param.length and len(value) not in param.length:
+            raise ConfigError(f'{label}: expected {" or ".join(map(str, param.length))} numbers, got {len(value)}')
+        return [check_value(Param(param.name, 0.0, '', param.low, param.high), v, where) for v in value]
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f'{label}: expected a string, got {value!r}')
+        if param.choices and value not in param.choices:
+            raise ConfigError(f'{label}: expected one of {list(param.choices)}, got {value!r}')
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'{label}: expected a number, got {value!r}')
+    if isinstance(default, int) and not isinstance(value, int):
+        raise ConfigError(f'{label}: expected an integer, got {value!r}')
+    if not math.isfinite(value):
+        raise ConfigError(f'{label}: expected a finite number, got {value!r}')
+    if (param.low is not None and value < param.low) or (param.high is not None and value > param.high):
+        raise ConfigError(f'{label}: {value!r} is outside [{param.low}, {param.high}]')
+    return type(default)(value)
+
+
+def section_values(section, given, where):
+    """Defaults of `section` overridden by the dict `given`, every value checked."""
+    params = {p.name: p for p in SECTIONS[section]}
+    unknown = sorted(set(given) - set(params))
+    if unknown:
+        raise ConfigError(f'{where}: unknown parameter {unknown[0]!r} (known: {sorted(params)})')
+    return {name: check_value(p, given.get(name, p.default), where) for name, p in params.items()}
+
+
+def load_config(path):
+    """{section: {parameter: value}} for every section of SECTIONS, from a ROS 2 parameter file."""
+    try:
+        with open(path) as fh:
+            data = yaml.safe_load(fh) or {}
+    except OSError as e:
+        raise ConfigError(f'{path}: cannot read config: {e.strerror}') from None
+    except yaml.YAMLError as e:
+        raise ConfigError(f'{path}: not valid YAML: {e}') from None
+    if not isinstance(data, dict):
+        raise ConfigError(f'{path}: expected node sections at the top level')
+    config = {}
+    for section in SECTIONS:
+        body = data.get(section) or {}
+        given = body.get('ros__parameters', {}) if isinstance(body, dict) else None
+        if not isinstance(given, dict):
+            raise ConfigError(f'{path}: {section}: expected "ros__parameters:" with a mapping')
+        config[section] = section_values(section, given, f'{path}: {section}')
+    map_file = config['map_server']['map_file']
+    if map_file and not os.path.isabs(map_file):
+        config['map_server']['map_file'] = os.path.join(os.path.dirname(os.path.abspath(path)), map_file)
+    return config
