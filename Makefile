@@ -9,7 +9,7 @@ PACKAGES := src/lcbf_core
 export PYTHONPATH := $(subst $(eval) ,:,$(addprefix $(CURDIR)/,$(PACKAGES)))
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 
-.PHONY: setup build test bench demo clean
+.PHONY: setup build test bench demo reproduce clean
 
 setup: $(STAMP)
 
@@ -29,3 +29,6 @@ bench: setup
 
 clean:
 	rm -rf build install log out
+
+reproduce: setup
+	$(PY) scripts/reproduce.py

@@ -41,39 +41,47 @@ def make_safety(method, config, world):
     return make_baseline(method, config, world)
 
 
-def run(args):
-    config = load_config(args.config)
-    world = load_map(args.map) if args.map else world_from(config['map_server'])
-    k = world.k
+def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noise=None, delay=None,
+             progress=None):
+    """One scenario from a loaded config: returns (model, ScenarioResult)."""
     sim, scen = config['sim_plant'], config['lcbf_sim']
-    start = np.array(args.start if args.start else sim['start'], float)
-    goal = np.array(args.goal if args.goal else scen['goal'], float)
-    for name, point in (('start', start), ('goal', goal)):
-        if point.shape != (k,):
-            raise ConfigError(f'--{name}: expected {k} coordinates for this {k}-D map, got {len(point)}')
-        check_free(world, point, sim['robot_radius'], name, args.map or config['map_server']['map_file'])
-    seed = scen['seed'] if args.seed is None else args.seed
-    duration = scen['duration'] if args.duration is None else args.duration
-    noise = sim['noise'] if args.noise is None else args.noise
-    delay = sim['delay'] if args.delay is None else args.delay
+    duration = scen['duration'] if duration is None else duration
+    noise = sim['noise'] if noise is None else noise
+    delay = sim['delay'] if delay is None else delay
     if duration <= 0 or noise < 0 or delay < 0:
         raise ConfigError('--duration must be positive, --noise and --delay non-negative')
-    safety = make_safety(args.method, config, world)
+    safety = make_safety(method, config, world)
     planner = make_planner(config, world, seed=seed)
     planner.set_goal(goal)
-    progress = None
-    if sys.stderr.isatty():
-        def progress(fraction):
-            print(f'\rlcbf-sim: {fraction * 100:5.1f}% of {duration:.0f} s', end='', file=sys.stderr, flush=True)
     result = run_scenario(planner.model, world, safety, planner, start, goal, duration,
                           control_period=config['safety_filter']['switch_period'],
                           dt=sim['integration_step'], robot_radius=sim['robot_radius'],
                           goal_tolerance=config['planner']['goal_tolerance'], noise=noise, delay=delay,
-                          seed=seed, method=args.method, progress=progress)
+                          seed=seed, method=method, progress=progress)
+    return planner.model, result
+
+
+def run(args):
+    config = load_config(args.config)
+    world = load_map(args.map) if args.map else world_from(config['map_server'])
+    k = world.k
+    start = np.array(args.start if args.start else config['sim_plant']['start'], float)
+    goal = np.array(args.goal if args.goal else config['lcbf_sim']['goal'], float)
+    for name, point in (('start', start), ('goal', goal)):
+        if point.shape != (k,):
+            raise ConfigError(f'--{name}: expected {k} coordinates for this {k}-D map, got {len(point)}')
+        check_free(world, point, config['sim_plant']['robot_radius'], name,
+                   args.map or config['map_server']['map_file'])
+    seed = config['lcbf_sim']['seed'] if args.seed is None else args.seed
+    progress = None
+    if sys.stderr.isatty():
+        def progress(fraction):
+            print(f'\rlcbf-sim: {fraction * 100:5.1f}% of the longest flight', end='', file=sys.stderr, flush=True)
+    model, result = simulate(config, world, start, goal, seed, args.method, args.duration, args.noise,
+                             args.delay, progress)
     if progress:
         print(file=sys.stderr)
-    return write_run(args.out, planner.model, world, result, start, goal,
-                     title=f'{args.method}, seed {seed}')
+    return write_run(args.out, model, world, result, start, goal, title=f'{args.method}, seed {seed}')
 
 
 def main(argv=None):

@@ -14,35 +14,45 @@ def _cube_faces(c, s):
     return [corners[list(f)] for f in idx]
 
 
-def plot_trajectories(path, world, runs, title=''):
-    """runs: list of (positions (T, k), speeds (T,), start, goal). Saves a PNG at `path`."""
+def plot_trajectories(path, world, runs, title='', labels=None):
+    """runs: list of (positions (T, k), speeds (T,), start, goal). Saves a PNG at `path`.
+
+    Paths are coloured by speed, or with labels (one per run) in one colour each with a legend.
+    """
     k = world.k
+    colours = plt.rcParams['axes.prop_cycle'].by_key()['color']
     fig = plt.figure(figsize=(7, 6))
     vmax = max([np.max(r[1]) for r in runs if len(r[1])] + [1e-6])
     if k == 2:
         ax = fig.add_subplot(111)
         for c, s in zip(world.centers, world.sizes):
             ax.add_patch(plt.Rectangle(c - s / 2, s, s, color='tab:blue', alpha=0.6))
-        for pos, speed, start, goal in runs:
-            seg = np.stack([pos[:-1], pos[1:]], axis=1)
-            lc = LineCollection(seg, cmap='viridis', norm=plt.Normalize(0, vmax))
-            lc.set_array(speed[:-1])
-            ax.add_collection(lc)
+        mappable = None
+        for i, (pos, speed, start, goal) in enumerate(runs):
+            if labels:
+                ax.plot(pos[:, 0], pos[:, 1], color=colours[(i + 1) % len(colours)], lw=1.5, label=labels[i])
+            else:
+                seg = np.stack([pos[:-1], pos[1:]], axis=1)
+                mappable = LineCollection(seg, cmap='viridis', norm=plt.Normalize(0, vmax))
+                mappable.set_array(speed[:-1])
+                ax.add_collection(mappable)
             ax.plot(*start, 'o', color='green')
             ax.plot(*goal, 's', color='red')
         ax.set_aspect('equal')
         ax.set_xlabel('x (m)')
         ax.set_ylabel('y (m)')
-        mappable = lc if runs else None
     else:
         from mpl_toolkits.mplot3d.art3d import Poly3DCollection
         ax = fig.add_subplot(111, projection='3d')
         faces = [f for c, s in zip(world.centers, world.sizes) for f in _cube_faces(c, s)]
         ax.add_collection3d(Poly3DCollection(faces, facecolor='tab:blue', alpha=0.12, edgecolor='none'))
         mappable = None
-        for pos, speed, start, goal in runs:
-            mappable = ax.scatter(pos[::5, 0], pos[::5, 1], pos[::5, 2], c=speed[::5], cmap='viridis',
-                                  s=2, vmin=0, vmax=vmax)
+        for i, (pos, speed, start, goal) in enumerate(runs):
+            if labels:
+                ax.plot(pos[:, 0], pos[:, 1], pos[:, 2], color=colours[(i + 1) % len(colours)], label=labels[i])
+            else:
+                mappable = ax.scatter(pos[::5, 0], pos[::5, 1], pos[::5, 2], c=speed[::5], cmap='viridis',
+                                      s=2, vmin=0, vmax=vmax)
             ax.scatter(*start, color='green', s=30)
             ax.scatter(*goal, color='red', marker='s', s=30)
         ax.set_xlabel('x (m)')
@@ -56,6 +66,8 @@ def plot_trajectories(path, world, runs, title=''):
             ax.set_zlim(lo[2], hi[2])
     if mappable is not None:
         fig.colorbar(mappable, ax=ax, label='speed (m/s)', shrink=0.7)
+    if labels:
+        ax.legend(loc='upper left')
     ax.set_title(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -30,6 +30,7 @@ class ScenarioResult:
     collided: bool
     min_clearance_m: float
     time_to_goal_s: float
+    left_map: bool
     method: str
     seed: int
 
@@ -38,6 +39,7 @@ class ScenarioResult:
         return {
             'reached_goal': bool(self.reached_goal),
             'collided': bool(self.collided),
+            'left_map': bool(self.left_map),
             'min_clearance_m': round(float(self.min_clearance_m), 4),
             'time_to_goal_s': None if not self.reached_goal else round(float(self.time_to_goal_s), 3),
             'h_min': None if not np.isfinite(self.h).any() else round(float(np.nanmin(self.h)), 5),
@@ -53,7 +55,8 @@ class ScenarioResult:
 def run_scenario(model, world, safety, planner, start, goal, duration, control_period=0.01, dt=1e-3,
                  robot_radius=0.2, goal_tolerance=0.5, noise=0.0, delay=0.0, seed=0, method='lcbf',
                  progress=None):
-    """Fly start -> goal for at most `duration` s; stops at the goal or on a collision.
+    """Fly start -> goal for at most `duration` s; stops at the goal, on a collision, or more than
+    1 m outside the map's bounds (left_map).
 
     safety: anything with step(t, x, u_nom) -> (u, h, q, status) fields (LyapunovCBFFilter or a baseline).
     planner: NominalPlanner with the goal set.  The filter runs every control_period, the input is
@@ -68,7 +71,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     x = model.equilibrium(np.asarray(start, float))
     history = [x.copy()] * (delay_steps + 1)
     rows = {key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'status', 'q', 'ms')}
-    min_clearance, collided, reached, t_goal = np.inf, False, False, np.nan
+    min_clearance, collided, reached, t_goal, left = np.inf, False, False, np.nan, False
     search = 2.0 + robot_radius
     n_steps = int(round(duration / control_period))
     for i in range(n_steps):
@@ -96,10 +99,12 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         if np.linalg.norm(x[pos] - goal) <= goal_tolerance:
             reached, t_goal = True, t + control_period
             break
-        if not np.all(np.isfinite(x)):
+        if not np.all(np.isfinite(x)) or (world.bounds is not None and (
+                np.any(x[pos] < world.bounds[0] - 1.0) or np.any(x[pos] > world.bounds[1] + 1.0))):
+            left = True
             break
     return ScenarioResult(
         t=np.array(rows['t']), x=np.array(rows['x']), u=np.array(rows['u']), u_nom=np.array(rows['u_nom']),
         h=np.array(rows['h'], float), status=rows['status'], q=np.array(rows['q']), step_ms=np.array(rows['ms']),
         reached_goal=reached, collided=collided, min_clearance_m=min_clearance, time_to_goal_s=t_goal,
-        method=method, seed=seed)
+        left_map=left, method=method, seed=seed)
