@@ -25,10 +25,13 @@ test: setup
 	$(PY) -m pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 
 bench: setup
-	$(PY) bench/bench_filter.py
+	$(PY) bench/bench_filter.py && $(PY) bench/bench_planner.py
 
 clean:
 	rm -rf build install log out
 
 reproduce: setup
 	$(PY) scripts/reproduce.py
+
+demo: setup
+	$(PY) -m lcbf_core.cli --config config/uav3d_sim.yaml --out out/demo

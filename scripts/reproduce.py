@@ -3,7 +3,9 @@
 Fig. 2: the planar two-rotor between several start and goal pairs (lcbf).
 Fig. 3: lcbf against the baseline CBF-QP and the APF-CBF-QP, same starts, goals and seeds.
 Fig. 4: the 10-state quadrotor in two cluttered 30 m maps.
-Each row of the table aggregates every seed of one experiment.
+Each row of the table aggregates every seed of one experiment.  The planar nominal (21) has no
+random term, so there the seed draws measurement noise (PLANAR_NOISE, in m and m/s) instead;
+the quadrotor's seed draws the delta of (25) and no noise is added.
 """
 import argparse
 import json
@@ -21,6 +23,7 @@ from lcbf_core.plots import plot_h, plot_trajectories
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PLANAR, UAV = os.path.join(ROOT, 'config/planar_sim.yaml'), os.path.join(ROOT, 'config/uav3d_sim.yaml')
 MAPS = os.path.join(ROOT, 'config/maps')
+PLANAR_NOISE = 0.005
 
 # (experiment, figure, config, map, method, start, goal)
 EXPERIMENTS = [
@@ -40,7 +43,9 @@ def one_run(job):
     name, _, config_path, map_name, method, start, goal, seed = job
     config = load_config(config_path)
     world = load_map(os.path.join(MAPS, map_name))
-    model, result = simulate(config, world, np.array(start, float), np.array(goal, float), seed, method)
+    noise = PLANAR_NOISE if world.k == 2 else 0.0
+    model, result = simulate(config, world, np.array(start, float), np.array(goal, float), seed, method,
+                             noise=noise)
     pos = result.x[:, list(model.position_index)]
     vel = result.x[:, [i + 1 for i in model.position_index]]
     return name, seed, result.summary(), result.step_ms, (pos, np.linalg.norm(vel, axis=1)), (result.t, result.h)

@@ -103,3 +103,11 @@ def test_schur_complement_is_min_over_the_rest_eq_26():
         x2 = x.copy()
         x2[b] += rng.normal(size=len(b)) * 0.1
         assert 0.5 * x2 @ P @ x2 >= 0.5 * z @ M @ z - 1e-12
+
+
+def test_sampled_decrease_check_supports_the_planar_weights():
+    """The planar config's Q, R make b = 4 pass the sampled check (9); identity weights do not."""
+    m = models.get('planar_two_rotor')
+    tuned = clf.lqr(m, np.diag([1, 1, 1, 1, 10, 10.0]), 10 * np.eye(2))
+    assert clf.decrease_violations(m, tuned, 4.0, samples=5000) == 0.0
+    assert clf.decrease_violations(m, clf.lqr(m), 4.0, samples=5000) > 0.02

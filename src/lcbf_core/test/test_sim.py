@@ -1,0 +1,122 @@
+"""RK4 accuracy, the scenario runner's collision check, and short closed-loop flights."""
+import json
+
+import numpy as np
+import pytest
+import yaml
+from scipy.integrate import solve_ivp
+
+from lcbf_core import CubeWorld, LyapunovCBFFilter, clf, cli, models
+from lcbf_core.planner import NominalPlanner
+from lcbf_core.sim import rk4_step, run_scenario
+
+
+def integrate(model, x0, u, T, dt):
+    x = x0.copy()
+    for _ in range(int(round(T / dt))):
+        x = rk4_step(model, x, u, dt)
+    return x
+
+
+def test_rk4_is_fourth_order_against_a_tight_reference():
+    model = models.get('planar_two_rotor')
+    x0 = np.array([0.0, 0.5, 0.0, -0.3, 0.2, 0.8])
+    u = np.array([1.3, 0.9])
+    ref = solve_ivp(lambda t, x: model.dynamics(x, u), (0, 2.0), x0, rtol=1e-12, atol=1e-12).y[:, -1]
+    errors = [np.abs(integrate(model, x0, u, 2.0, dt) - ref).max() for dt in (0.02, 0.01)]
+    assert errors[1] < 1e-7
+    assert 12 < errors[0] / errors[1] < 20          # halving the step divides the error by ~16
+    assert np.abs(integrate(model, x0, u, 2.0, 1e-3) - ref).max() < 1e-10
+
+
+class NoFilter:
+    """Passes the nominal through: lets the runner's collision check be tested."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def step(self, t, x, u_nom):
+        class Out:
+            u, h, q, status = u_nom, 0.0, np.zeros(3), 'ok'
+        return Out
+
+
+def test_collision_is_detected_without_a_filter():
+    model = models.get('uav10')
+    world = CubeWorld([[4.0, 1.0, 1.0]], [2.0], bounds=([0, 0, 0], [10, 10, 10]))
+    planner = NominalPlanner(model, world)
+    planner.set_goal([8.0, 1.0, 1.0])
+    push = np.array([np.deg2rad(10), 0.0, model.u_eq[2]])
+
+    class Straight:
+        def command(self, x):
+            class C:
+                u = push
+            return C
+
+    result = run_scenario(model, world, NoFilter(model), Straight(), [1.0, 1.0, 1.0], np.array([8.0, 1, 1]), 10.0)
+    assert result.collided and result.min_clearance_m <= 0
+
+
+def small_map(tmp_path, k):
+    if k == 3:
+        data = {'bounds': {'min': [0, 0, 0], 'max': [10, 10, 10]},
+                'obstacles': [{'center': [5, 5, 5], 'size': 2.0}, {'center': [3, 7, 4], 'size': 2.0},
+                              {'center': [7, 3, 6], 'size': 2.0}, {'center': [5, 5, 8.5], 'size': 2.0}]}
+    else:
+        data = {'bounds': {'min': [0, 0], 'max': [12, 12]},
+                'obstacles': [{'center': [6, 6], 'size': 2.0}, {'center': [3, 8], 'size': 2.0},
+                              {'center': [9, 4], 'size': 2.0}]}
+    path = tmp_path / f'map{k}.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.mark.parametrize('config, k, start, goal', [
+    ('uav3d_sim.yaml', 3, [1.5, 1.5, 1.5], [8.5, 8.5, 8.5]),
+    ('planar_sim.yaml', 2, [1.5, 1.5], [10.5, 10.5]),
+])
+def test_short_closed_loop_reaches_goal_without_collision(tmp_path, config, k, start, goal, capsys):
+    import pathlib
+    cfg = pathlib.Path(__file__).resolve().parents[3] / 'config' / config
+    out = tmp_path / 'out'
+    argv = ['--config', str(cfg), '--map', str(small_map(tmp_path, k)), '--start', *map(str, start),
+            '--goal', *map(str, goal), '--seed', '3', '--duration', '80', '--out', str(out)]
+    assert cli.main(argv) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    print(f"{config}: h_min {summary['h_min']}, min clearance {summary['min_clearance_m']} m, "
+          f"time to goal {summary['time_to_goal_s']} s")
+    assert not summary['collided']
+    assert summary['min_clearance_m'] > 0
+    assert summary['reached_goal']
+    for name in ('trajectory.csv', 'trajectory.png', 'h.png'):
+        assert (out / name).stat().st_size > 0
+    rows = (out / 'trajectory.csv').read_text().splitlines()
+    assert len(rows) == summary['steps'] + 1
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--config', 'config/uav3d_sim.yaml', '--out', 'x', '--method', 'rrt'], 'invalid choice'),
+    (['--config', 'config/uav3d_sim.yaml', '--out', 'x', '--start', '1', '2'], 'expected 3 coordinates'),
+    (['--config', 'config/uav3d_sim.yaml', '--out', 'x', '--duration', '-1'], 'duration'),
+    (['--config', 'missing.yaml', '--out', 'x'], 'cannot read config'),
+    (['--out', 'x'], 'required'),
+])
+def test_bad_arguments_exit_2_with_one_line(argv, message, capsys, monkeypatch):
+    import pathlib
+    monkeypatch.chdir(pathlib.Path(__file__).resolve().parents[3])
+    with pytest.raises(SystemExit) as e:
+        code = cli.main(argv)
+        raise SystemExit(code)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]
+
+
+def test_start_inside_obstacle_is_refused(tmp_path, capsys):
+    import pathlib
+    cfg = pathlib.Path(__file__).resolve().parents[3] / 'config' / 'uav3d_sim.yaml'
+    code = cli.main(['--config', str(cfg), '--map', str(small_map(tmp_path, 3)), '--start', '5', '5', '5',
+                     '--out', str(tmp_path / 'o')])
+    assert code == 2
+    assert 'start [5.0, 5.0, 5.0] lies inside an obstacle' in capsys.readouterr().err
