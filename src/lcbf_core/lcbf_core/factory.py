@@ -50,11 +50,8 @@ def make_filter(config, world):
 
 
 def make_planner(config, world, seed=None):
-    """The planner section's NominalPlanner; it holds the goal with the safety_filter section's CLF."""
+    """The planner section's NominalPlanner."""
     p = config['planner']
-    model, P, R = model_and_clf(config['safety_filter'])
-    if p['model'] != model.name:
-        raise ValueError(f"planner.model {p['model']!r} differs from safety_filter.model {model.name!r}")
-    return NominalPlanner(model, world, grid_cell=p['grid_cell'], robot_radius=p['robot_radius'],
+    return NominalPlanner(models.get(p['model']), world, grid_cell=p['grid_cell'], robot_radius=p['robot_radius'],
                           plan_clearance=p['plan_clearance'], replan_distance=p['replan_distance'],
-                          goal_tolerance=p['goal_tolerance'], seed=p['seed'] if seed is None else seed, P=P, R=R)
+                          goal_tolerance=p['goal_tolerance'], seed=p['seed'] if seed is None else seed)

@@ -76,7 +76,7 @@ SECTIONS = {
         Param('start', [2.0, 2.0, 2.0], 'initial position, at rest (m)', -1e6, 1e6, length=(2, 3)),
         Param('integration_step', 1e-3, 'RK4 step (s)', 1e-5, 0.1),
         Param('odom_rate', 100.0, 'rate of /odom (Hz)', 1.0, 1000.0),
-        Param('noise', 0.0, 'std. dev. of position and velocity noise on /odom', 0.0, 10.0),
+        Param('noise', 0.0, 'std. dev. of the noise added to every state component on /odom', 0.0, 10.0),
         Param('delay', 0.0, 'age of the state published on /odom (s)', 0.0, 1.0),
         RADIUS,
     ),

@@ -131,20 +131,19 @@ class NominalPlanner:
     routes avoid gaps too narrow for the filter to let the robot through at speed;
     replan_distance: leave the route by more than this (m) and
     it replans; goal_tolerance (m): within it, the LQR hold at the goal; seed:
-    the generator of the random delta in (25); P, R: the CLF and its input weight, for the hold.
+    the generator of the random delta in (25).
     """
 
     RETRY_CALLS = 100      # after a failed search, calls before the next one (1 s at 100 Hz)
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
-                 goal_tolerance=0.5, seed=0, P=None, R=None):
+                 goal_tolerance=0.5, seed=0):
         self.model = model
         self.grid_cell, self.robot_radius = float(grid_cell), float(robot_radius)
         self.plan_clearance = float(plan_clearance)
         self.replan_distance, self.goal_tolerance = float(replan_distance), float(goal_tolerance)
         self.rng = np.random.default_rng(seed)
-        P = clf.lqr(model, R=R) if P is None else P
-        self.K = clf.lqr_gain(model, P, R)
+        self.K = clf.lqr_gain(model, clf.lqr(model))       # the hold: LQR with Q = I, R = I
         self.goal = None
         self.route = None
         self.route_points = None

@@ -61,7 +61,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     safety: anything with step(t, x, u_nom) -> (u, h, q, status) fields (LyapunovCBFFilter or a baseline).
     planner: NominalPlanner with the goal set.  The filter runs every control_period, the input is
     held in between, and RK4 integrates at dt; the clearance is checked after every RK4 step.
-    noise: standard deviation of the position and velocity measurement noise; delay (s): age of
+    noise: standard deviation of the noise added to every measured state component; delay (s): age of
     the state the controller sees.  progress(fraction) is called about once a second of sim time.
     """
     rng = np.random.default_rng(seed + 7919)

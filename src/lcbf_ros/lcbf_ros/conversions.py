@@ -1,0 +1,180 @@
+"""The one place where model vectors meet ROS messages (REP-103 ENU, REP-105 map -> base_link).
+
+State <-> nav_msgs/Odometry, per model:
+  uav10 [px, vx, thx, wx, py, vy, thy, wy, pz, vz]: position (px, py, pz); thx tilts the thrust
+    toward +x (pitch = thx), thy toward +y (roll = -thy); the model's rate states go in
+    twist.angular = (-wy, wx, 0) so the mapping is exact both ways.
+  planar_two_rotor [px, vx, py, vy, theta, omega]: the vertical plane x-z, position (px, 0, py),
+    pitch = theta, twist.angular.y = omega.
+  tello_translational [px, vx, py, vy, pz, vz]: position and velocity; level attitude.
+twist.linear is the velocity in base_link (the Odometry convention): R' v.
+
+Inputs <-> geometry_msgs/Vector3Stamped (x, y, z) = the model's inputs in order:
+  uav10 (ux pitch rad, uy roll-equivalent rad, uz thrust m/s^2); planar (f1, f2, 0);
+  tello_translational (stick fractions east, north, up in [-1, 1]).
+
+Maps <-> visualization_msgs/MarkerArray: one CUBE_LIST marker per cube size (ns 'obstacles')
+and one CUBE (ns 'bounds') for the map's bounds.  Planar maps live in the x-z plane.
+"""
+import math
+
+import numpy as np
+from geometry_msgs.msg import Point, PoseStamped, Quaternion, Vector3Stamped
+from nav_msgs.msg import Odometry, Path
+from visualization_msgs.msg import Marker, MarkerArray
+
+from lcbf_core import CubeWorld
+
+ENU_AXES = {2: (0, 2), 3: (0, 1, 2)}      # model position axis -> ENU axis
+
+
+def quaternion_from_rpy(roll, pitch, yaw=0.0):
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return Quaternion(w=cr * cp * cy + sr * sp * sy, x=sr * cp * cy - cr * sp * sy,
+                      y=cr * sp * cy + sr * cp * sy, z=cr * cp * sy - sr * sp * cy)
+
+
+def rpy_from_quaternion(q):
+    roll = math.atan2(2 * (q.w * q.x + q.y * q.z), 1 - 2 * (q.x * q.x + q.y * q.y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (q.w * q.y - q.z * q.x))))
+    yaw = math.atan2(2 * (q.w * q.z + q.x * q.y), 1 - 2 * (q.y * q.y + q.z * q.z))
+    return roll, pitch, yaw
+
+
+def rotation(roll, pitch, yaw=0.0):
+    """Body-to-world rotation matrix R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                              math.cos(yaw), math.sin(yaw))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
+def _split(model, x):
+    """(position ENU (3,), velocity ENU (3,), roll, pitch, angular (3,)) of state x."""
+    if model.name == 'uav10':
+        px, vx, thx, wx, py, vy, thy, wy, pz, vz = x
+        return np.array([px, py, pz]), np.array([vx, vy, vz]), -thy, thx, np.array([-wy, wx, 0.0])
+    if model.name == 'planar_two_rotor':
+        px, vx, py, vy, theta, omega = x
+        return np.array([px, 0.0, py]), np.array([vx, 0.0, vy]), 0.0, theta, np.array([0.0, omega, 0.0])
+    if model.name == 'tello_translational':
+        px, vx, py, vy, pz, vz = x
+        return np.array([px, py, pz]), np.array([vx, vy, vz]), 0.0, 0.0, np.zeros(3)
+    raise ValueError(f'no Odometry mapping for model {model.name!r}')
+
+
+def _join(model, p, v, roll, pitch, w):
+    if model.name == 'uav10':
+        return np.array([p[0], v[0], pitch, w[1], p[1], v[1], -roll, -w[0], p[2], v[2]])
+    if model.name == 'planar_two_rotor':
+        return np.array([p[0], v[0], p[2], v[2], pitch, w[1]])
+    if model.name == 'tello_translational':
+        return np.array([p[0], v[0], p[1], v[1], p[2], v[2]])
+    raise ValueError(f'no Odometry mapping for model {model.name!r}')
+
+
+def state_to_odom(model, x, stamp, frame_id='map', child_frame_id='base_link'):
+    p, v, roll, pitch, w = _split(model, np.asarray(x, float))
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z = map(float, p)
+    msg.pose.pose.orientation = quaternion_from_rpy(roll, pitch)
+    v_body = rotation(roll, pitch).T @ v
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y, msg.twist.twist.linear.z = map(float, v_body)
+    msg.twist.twist.angular.x, msg.twist.twist.angular.y, msg.twist.twist.angular.z = map(float, w)
+    return msg
+
+
+def odom_to_state(model, msg):
+    """The model's state (n,) from an Odometry message (NaN passes through for the filter to reject)."""
+    pose, twist = msg.pose.pose, msg.twist.twist
+    roll, pitch, _ = rpy_from_quaternion(pose.orientation)
+    p = np.array([pose.position.x, pose.position.y, pose.position.z])
+    v = rotation(roll, pitch) @ np.array([twist.linear.x, twist.linear.y, twist.linear.z])
+    w = np.array([twist.angular.x, twist.angular.y, twist.angular.z])
+    return _join(model, p, v, roll, pitch, w)
+
+
+def input_to_msg(u, stamp, frame_id='base_link'):
+    msg = Vector3Stamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    padded = list(map(float, u)) + [0.0] * (3 - len(u))
+    msg.vector.x, msg.vector.y, msg.vector.z = padded
+    return msg
+
+
+def msg_to_input(model, msg):
+    return np.array([msg.vector.x, msg.vector.y, msg.vector.z][:model.m])
+
+
+def to_enu(k, positions):
+    """(N, 3) ENU points of (N, k) model positions."""
+    positions = np.atleast_2d(positions)
+    out = np.zeros((len(positions), 3))
+    out[:, list(ENU_AXES[k])] = positions
+    return out
+
+
+def from_enu(k, points):
+    return np.atleast_2d(points)[:, list(ENU_AXES[k])]
+
+
+def world_to_markers(world, stamp):
+    """MarkerArray: one CUBE_LIST per cube size, and the bounds as a translucent CUBE."""
+    msg = MarkerArray()
+    for i, size in enumerate(np.unique(world.sizes)):
+        m = Marker()
+        m.header.stamp, m.header.frame_id = stamp, world.frame_id
+        m.ns, m.id, m.type, m.action = 'obstacles', i, Marker.CUBE_LIST, Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = float(size)
+        m.color.r, m.color.g, m.color.b, m.color.a = 0.2, 0.4, 0.9, 0.8
+        m.points = [Point(x=float(a), y=float(b), z=float(c))
+                    for a, b, c in to_enu(world.k, world.centers[world.sizes == size])]
+        msg.markers.append(m)
+    if world.bounds is not None:
+        lo, hi = (to_enu(world.k, b)[0] for b in world.bounds)
+        m = Marker()
+        m.header.stamp, m.header.frame_id = stamp, world.frame_id
+        m.ns, m.id, m.type, m.action = 'bounds', 0, Marker.CUBE, Marker.ADD
+        centre, extent = (lo + hi) / 2, np.maximum(hi - lo, 1e-3)
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = map(float, centre)
+        m.pose.orientation.w = 1.0
+        m.scale.x, m.scale.y, m.scale.z = map(float, extent)
+        m.color.a = 0.05
+        msg.markers.append(m)
+    return msg
+
+
+def markers_to_world(k, msg):
+    """CubeWorld from a map MarkerArray; ValueError when it holds no usable map."""
+    centers, sizes, bounds, frame = [], [], None, 'map'
+    for m in msg.markers:
+        frame = m.header.frame_id or frame
+        if m.ns == 'obstacles' and m.type == Marker.CUBE_LIST:
+            for p in m.points:
+                centers.append(from_enu(k, [p.x, p.y, p.z])[0])
+                sizes.append(m.scale.x)
+        elif m.ns == 'bounds' and m.type == Marker.CUBE:
+            c = np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
+            e = np.array([m.scale.x, m.scale.y, m.scale.z]) / 2
+            bounds = (from_enu(k, c - e)[0], from_enu(k, c + e)[0])
+    return CubeWorld(np.array(centers).reshape(-1, k), np.array(sizes), bounds=bounds, frame_id=frame)
+
+
+def route_to_path(k, points, stamp, frame_id='map'):
+    msg = Path()
+    msg.header.stamp, msg.header.frame_id = stamp, frame_id
+    for p in to_enu(k, points):
+        pose = PoseStamped()
+        pose.header = msg.header
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = map(float, p)
+        pose.pose.orientation.w = 1.0
+        msg.poses.append(pose)
+    return msg

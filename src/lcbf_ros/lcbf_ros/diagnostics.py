@@ -1,0 +1,36 @@
+"""diagnostic_msgs/DiagnosticArray for /diagnostics, published when the level or message changes."""
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
+
+
+class Reporter:
+    """Publishes a node's status on change, and at least every `period` seconds."""
+
+    def __init__(self, node, period=1.0):
+        self.node, self.period = node, period
+        self.pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.last = None
+        self.last_time = None
+
+    def report(self, level, message, values=None, now=None):
+        now = self.node.get_clock().now() if now is None else now
+        key = (level, message)
+        due = self.last_time is None or (now - self.last_time).nanoseconds * 1e-9 >= self.period
+        if key == self.last and not due:
+            return
+        if key != self.last:       # one call site per severity: rclpy's logger requires it
+            if level == ERROR:
+                self.node.get_logger().error(message)
+            elif level == WARN:
+                self.node.get_logger().warning(message)
+            else:
+                self.node.get_logger().info(message)
+        self.last, self.last_time = key, now
+        status = DiagnosticStatus(level=level, name=self.node.get_name(), message=message,
+                                  hardware_id=self.node.get_name())
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in (values or {}).items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = now.to_msg()
+        msg.status = [status]
+        self.pub.publish(msg)

@@ -1,0 +1,65 @@
+"""map_server: publishes the map's cubes on /map/obstacles (MarkerArray, latched).
+
+reveal_radius > 0: a partially known map; only the cubes that have come within
+reveal_radius of the robot (from /odom) are published, and the map is
+republished whenever that set grows.
+"""
+import os
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+from lcbf_core import CubeWorld
+from lcbf_core.factory import world_from
+
+from .conversions import from_enu, world_to_markers
+from .node_params import declare, params_file_dir, spin_node
+from .qos import LATCHED, STREAM
+
+
+class MapServer(Node):
+    def __init__(self, **node_options):
+        super().__init__('map_server', **node_options)
+        self.params = declare(self, 'map_server')
+        cfg = dict(self.params)
+        if cfg['map_file'] and not os.path.isabs(cfg['map_file']):
+            cfg['map_file'] = os.path.join(params_file_dir(), cfg['map_file'])
+        self.world = world_from(cfg)
+        self.pub = self.create_publisher(MarkerArray, '/map/obstacles', LATCHED)
+        self.revealed = np.zeros(len(self.world), bool)
+        if self.params['reveal_radius'] > 0:
+            self.position = None
+            self.create_subscription(Odometry, '/odom', self.on_odom, STREAM)
+            self.create_timer(self.params['publish_period'], self.reveal)
+            self.publish(self.revealed)
+        else:
+            self.publish(np.ones(len(self.world), bool))
+        self.get_logger().info(f'serving {len(self.world)} cubes'
+                               + (f", revealed within {self.params['reveal_radius']} m" if
+                                  self.params['reveal_radius'] > 0 else ''))
+
+    def publish(self, mask):
+        w = self.world
+        shown = CubeWorld(w.centers[mask], w.sizes[mask], bounds=w.bounds, frame_id=w.frame_id)
+        self.pub.publish(world_to_markers(shown, self.get_clock().now().to_msg()))
+
+    def on_odom(self, msg):
+        p = msg.pose.pose.position
+        self.position = from_enu(self.world.k, [p.x, p.y, p.z])[0]
+
+    def reveal(self):
+        if self.position is None or not np.all(np.isfinite(self.position)):
+            return
+        near = self.world.query_box(self.position, self.position, self.params['reveal_radius'])
+        gap = np.maximum(np.abs(self.world.centers[near] - self.position) - self.world.sizes[near, None] / 2, 0)
+        near = near[np.linalg.norm(gap, axis=1) <= self.params['reveal_radius']]
+        if not np.all(self.revealed[near]):
+            self.revealed[near] = True
+            self.publish(self.revealed)
+            self.get_logger().info(f'revealed {int(self.revealed.sum())} of {len(self.world)} cubes')
+
+
+def main(args=None):
+    return spin_node(MapServer, args)

@@ -1,0 +1,79 @@
+"""planner: A* over /map/obstacles from /odom to /goal_pose, publishing the paper's bang-bang
+nominal on /cmd/nominal every command_period and the route on /planner/path.
+
+It replans when the robot leaves the route or the map changes, and reports "no route" on
+/diagnostics (the nominal is then the hover input).  Without a goal it holds the current
+position with an LQR law (Q = I, R = I).
+"""
+import numpy as np
+from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from nav_msgs.msg import Odometry, Path
+from rclpy.node import Node
+from visualization_msgs.msg import MarkerArray
+
+from lcbf_core.factory import make_planner
+from lcbf_core import models
+
+from . import diagnostics
+from .conversions import from_enu, input_to_msg, markers_to_world, odom_to_state, route_to_path
+from .node_params import declare, spin_node
+from .qos import LATCHED, STREAM
+
+
+class PlannerNode(Node):
+    def __init__(self, **node_options):
+        super().__init__('planner', **node_options)
+        self.params = declare(self, 'planner')
+        self.k = models.get(self.params['model']).k
+        self.planner = None
+        self.goal = None
+        self.x = None
+        self.x_stamp = None
+        self.cmd_pub = self.create_publisher(Vector3Stamped, '/cmd/nominal', STREAM)
+        self.path_pub = self.create_publisher(Path, '/planner/path', LATCHED)
+        self.diag = diagnostics.Reporter(self)
+        self.create_subscription(MarkerArray, '/map/obstacles', self.on_map, LATCHED)
+        self.create_subscription(Odometry, '/odom', self.on_odom, STREAM)
+        self.create_subscription(PoseStamped, '/goal_pose', self.on_goal, STREAM)
+        self.create_timer(self.params['command_period'], self.on_timer)
+
+    def on_map(self, msg):
+        world = markers_to_world(self.k, msg)
+        if self.planner is None:
+            self.planner = make_planner({'planner': self.params}, world)
+        else:
+            self.planner.set_world(world)
+        if self.goal is not None:
+            self.planner.set_goal(self.goal)
+
+    def on_odom(self, msg):
+        if self.planner is not None:
+            self.x, self.x_stamp = odom_to_state(self.planner.model, msg), msg.header.stamp
+
+    def on_goal(self, msg):
+        if self.planner is None:
+            self.get_logger().warning('goal received before the map; keeping it for later')
+        p = msg.pose.position
+        self.goal = from_enu(self.k, [p.x, p.y, p.z])[0]
+        if self.planner is not None:
+            self.planner.set_goal(self.goal)
+        self.get_logger().info(f'goal {np.round(self.goal, 3).tolist()}')
+
+    def on_timer(self):
+        if self.planner is None:
+            return self.diag.report(diagnostics.WARN, 'no map yet')
+        if self.x is None or not np.all(np.isfinite(self.x)):
+            return self.diag.report(diagnostics.WARN, 'no valid state yet')
+        cmd = self.planner.command(self.x)
+        self.cmd_pub.publish(input_to_msg(cmd.u, self.x_stamp))
+        if cmd.replanned and self.planner.route is not None:
+            self.path_pub.publish(route_to_path(self.planner.model.k, self.planner.route_points,
+                                                self.get_clock().now().to_msg()))
+        if cmd.status == 'no_route':
+            self.diag.report(diagnostics.ERROR, 'no route to the goal: hover')
+        else:
+            self.diag.report(diagnostics.OK, cmd.status)
+
+
+def main(args=None):
+    return spin_node(PlannerNode, args)
