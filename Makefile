@@ -9,7 +9,7 @@ PACKAGES := src/lcbf_core src/lcbf_ros
 export PYTHONPATH := $(subst $(eval) ,:,$(addprefix $(CURDIR)/,$(PACKAGES)))
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 
-.PHONY: setup build test bench demo reproduce clean
+.PHONY: setup build test bench demo sim reproduce clean
 
 setup: $(STAMP)
 
@@ -33,5 +33,8 @@ clean:
 reproduce: setup
 	$(PY) scripts/reproduce.py
 
-demo: setup
-	$(PY) -m lcbf_core.cli --config config/uav3d_sim.yaml --out out/demo
+demo: build
+	$(PY) -m lcbf_ros.demo --config config/uav3d_sim.yaml --out out/demo
+
+sim: setup
+	$(PY) -m lcbf_core.cli --config config/uav3d_sim.yaml --out out/sim
