@@ -21,7 +21,7 @@ $(STAMP): requirements.txt
 build: setup
 	$(VENV)/bin/colcon build --base-paths src --build-base build --install-base install
 
-test: setup
+test: build
 	$(PY) -m pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 
 bench: setup

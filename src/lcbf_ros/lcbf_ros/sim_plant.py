@@ -65,7 +65,14 @@ class SimPlant(Node):
     def tick(self):
         now = time.monotonic()
         dt = self.params['integration_step']
-        steps = min(int(round((now - self.last_tick) / dt)), 1000)      # catch up with the wall clock
+        steps = int(round((now - self.last_tick) / dt))
+        if steps * dt > 0.05:
+            # Far behind the wall clock (an overloaded machine): let simulated time slow down rather
+            # than jump, so the controller never sees a state it could not have reacted to.
+            self.get_logger().warning(f'{1e3 * steps * dt:.0f} ms behind real time; slowing down',
+                                      throttle_duration_sec=5.0)
+            steps = int(round(0.05 / dt))
+            self.last_tick = now - steps * dt
         self.last_tick += steps * dt
         pos = list(self.model.position_index)
         for _ in range(steps):
