@@ -24,8 +24,8 @@ build: setup
 test: build
 	$(PY) -m pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 
-bench: setup
-	$(PY) bench/bench_filter.py && $(PY) bench/bench_planner.py
+bench: build
+	$(PY) bench/bench_filter.py && $(PY) bench/bench_planner.py && $(PY) bench/bench_nodes.py
 
 clean:
 	rm -rf build install log out

@@ -7,7 +7,8 @@ State <-> nav_msgs/Odometry, per model:
   planar_two_rotor [px, vx, py, vy, theta, omega]: the vertical plane x-z, position (px, 0, py),
     pitch = theta, twist.angular.y = omega.
   tello_translational [px, vx, py, vy, pz, vz]: position and velocity; level attitude.
-twist.linear is the velocity in base_link (the Odometry convention): R' v.
+twist.linear is the velocity in base_link (the Odometry convention): R' v.  The mapping is exact
+both ways for tilts below 90 degrees.
 
 Inputs <-> geometry_msgs/Vector3Stamped (x, y, z) = the model's inputs in order:
   uav10 (ux pitch rad, uy roll-equivalent rad, uz thrust m/s^2); planar (f1, f2, 0);

@@ -14,6 +14,7 @@ class Reporter:
         self.last_time = None
 
     def report(self, level, message, values=None, now=None):
+        """values: a dict, or a function returning one (called only when a message goes out)."""
         now = self.node.get_clock().now() if now is None else now
         key = (level, message)
         due = self.last_time is None or (now - self.last_time).nanoseconds * 1e-9 >= self.period
@@ -29,6 +30,7 @@ class Reporter:
         self.last, self.last_time = key, now
         status = DiagnosticStatus(level=level, name=self.node.get_name(), message=message,
                                   hardware_id=self.node.get_name())
+        values = values() if callable(values) else values
         status.values = [KeyValue(key=k, value=str(v)) for k, v in (values or {}).items()]
         msg = DiagnosticArray()
         msg.header.stamp = now.to_msg()

@@ -12,6 +12,7 @@ the state it was computed from.
 - NaN/Inf anywhere: the filter's invalid_input fallback, ERROR; the node keeps running;
 - a new map is applied online through the core's cache invalidation.
 """
+import collections
 import time
 
 import numpy as np
@@ -45,6 +46,7 @@ class SafetyFilterNode(Node):
         self.u_nom = self.u_nom_time = None
         self.last_publish = -np.inf
         self.ticks = 0
+        self.tick_times = collections.deque(maxlen=1001)     # for the timer's period jitter
         self.cmd_pub = self.create_publisher(Vector3Stamped, '/cmd/safe', STREAM)
         self.state_pub = self.create_publisher(JointState, '/safety_filter/state', STREAM)
         self.marker_pub = self.create_publisher(MarkerArray, '/safety_filter/level_set', STREAM)
@@ -75,6 +77,7 @@ class SafetyFilterNode(Node):
 
     def on_timer(self):
         self.ticks += 1
+        self.tick_times.append(time.monotonic())
         if time.monotonic() - self.last_publish >= 1.2 * self.period:
             self.publish()
 
@@ -108,7 +111,15 @@ class SafetyFilterNode(Node):
         state.position = [float('nan') if out is None else out.h, *map(float, q), float(STATUS_CODES[status]),
                           solve_ms, du, float(0 if out is None else out.n_candidates)]
         self.state_pub.publish(state)
-        self.diag.report(level, message, {'status': status, 'h': state.position[0]})
+        h = state.position[0]
+        self.diag.report(level, message, lambda: {'status': status, 'h': h,
+                                                  'timer_jitter_p99_ms': self.timer_jitter_p99_ms()})
+
+    def timer_jitter_p99_ms(self):
+        """p99 of |timer interval - switch_period| over the last 1000 ticks (ms)."""
+        if len(self.tick_times) < 3:
+            return float('nan')
+        return float(np.percentile(np.abs(np.diff(self.tick_times) - self.period), 99) * 1e3)
 
     def publish_level_set(self, out):
         """The active CBF's safe set in position space, 0.5 (p - q)'M(p - q) <= D(q), drawn as the

@@ -1,0 +1,144 @@
+"""Benchmark of the node suite over DDS (make bench): latency, timer jitter, CPU.
+
+The four installed executables fly config/uav3d_sim.yaml toward its goal as separate processes,
+beside bench/relay_node.py, the cheapest possible /odom -> stamped-command node (the baseline
+in the same run).  A probe measures, for 20 s:
+  - /odom -> /cmd/safe latency: receipt time minus the stamp of the state the command came from;
+  - the safety_filter timer's period jitter (p99 of |interval - 10 ms|, from its /diagnostics), in the
+    suite and again with safety_filter and map_server alone (the idle machine of the target);
+  - the CPU of safety_filter and of the relay, from /proc/<pid>/stat, in % of one core.
+Targets: latency p99 <= 5 ms, jitter p99 <= 1 ms on the idle machine, safety_filter CPU <= 30%.
+"""
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+from lcbf_ros.demo import node_environment, start_nodes, stop_nodes
+from lcbf_ros.qos import STREAM
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DOMAIN = 91
+WINDOW = 20.0
+
+
+def cpu_seconds(pid):
+    with open(f'/proc/{pid}/stat') as fh:
+        fields = fh.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+class Probe:
+    def __init__(self):
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=DOMAIN)
+        self.node = rclpy.create_node('bench_probe', context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.lat = {'/cmd/safe': [], '/bench/relay': []}
+        self.jitter = []
+        for topic in self.lat:
+            self.node.create_subscription(Vector3Stamped, topic, self.on_cmd(topic), STREAM)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 50)
+        self.goal = self.node.create_publisher(PoseStamped, '/goal_pose', STREAM)
+
+    def on_cmd(self, topic):
+        def cb(msg):
+            now = self.node.get_clock().now().nanoseconds
+            self.lat[topic].append((now - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) * 1e-6)
+        return cb
+
+    def on_diag(self, msg):
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if status.name == 'safety_filter' and 'timer_jitter_p99_ms' in values:
+                self.jitter.append(float(values['timer_jitter_p99_ms']))
+
+    def spin(self, seconds, goal=None):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < seconds:
+            if goal is not None:
+                self.goal.publish(goal)
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def clear(self):
+        for v in self.lat.values():
+            v.clear()
+        self.jitter.clear()
+
+    def close(self):
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def main():
+    install = os.path.join(ROOT, 'install')
+    logs = os.path.join(ROOT, 'out', 'bench_nodes')
+    os.makedirs(logs, exist_ok=True)
+    config = os.path.join(ROOT, 'config', 'uav3d_sim.yaml')
+    goal = PoseStamped()
+    goal.header.frame_id = 'map'
+    goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = 27.0, 27.0, 27.0
+
+    # Idle machine: the filter and the map alone (no state: it sends hover every tick).
+    procs = start_nodes(install, config, DOMAIN, logs, nodes=('map_server', 'safety_filter'))
+    probe = Probe()
+    try:
+        probe.spin(4.0)
+        probe.clear()
+        probe.spin(12.0)
+        idle_jitter = list(probe.jitter)
+    finally:
+        probe.close()
+        stop_nodes(procs)
+
+    procs = start_nodes(install, config, DOMAIN, logs)
+    procs['relay'] = subprocess.Popen([sys.executable, os.path.join(ROOT, 'bench', 'relay_node.py')],
+                                      env=node_environment(install, DOMAIN), start_new_session=True)
+    probe = Probe()
+    try:
+        probe.spin(5.0, goal)               # warm-up: map, first route, caches
+        probe.clear()
+        cpu0 = {name: cpu_seconds(procs[name].pid) for name in ('safety_filter', 'relay')}
+        t1 = time.monotonic()
+        probe.spin(WINDOW)
+        elapsed = time.monotonic() - t1
+        cpu = {name: 100 * (cpu_seconds(procs[name].pid) - c) / elapsed for name, c in cpu0.items()}
+        lat, jitter = probe.lat, probe.jitter
+    finally:
+        probe.close()
+        stop_nodes(procs)
+
+    f, r = np.array(lat['/cmd/safe']), np.array(lat['/bench/relay'])
+    rate = len(f) / elapsed
+    print(f'node suite over DDS, {elapsed:.0f} s window, /cmd/safe at {rate:.1f} Hz')
+    print('| measure                                  |    p50 |    p99 | baseline p50 | ratio |')
+    print('|------------------------------------------|--------|--------|--------------|-------|')
+    print(f'| /odom -> /cmd/safe latency (ms)          | {np.percentile(f, 50):6.2f} | {np.percentile(f, 99):6.2f} | '
+          f'{np.percentile(r, 50):12.2f} | {np.percentile(f, 50) / np.percentile(r, 50):5.2f} |')
+    print(f'| timer jitter, filter alone (ms)          |      - | {np.median(idle_jitter):6.3f} | '
+          f'{"-":>12} | {"-":>5} |')
+    print(f'| timer jitter, in the full suite (ms)     |      - | {np.median(jitter):6.3f} | '
+          f'{"-":>12} | {"-":>5} |')
+    print(f'| CPU, % of one core (filter vs relay)     | {cpu["safety_filter"]:6.1f} |      - | '
+          f'{cpu["relay"]:12.1f} | {cpu["safety_filter"] / max(cpu["relay"], 0.1):5.2f} |')
+    print('(baseline: bench/relay_node.py, the cheapest /odom -> stamped command node, in the same run; '
+          'jitter: the median of the node\'s rolling p99)')
+    checks = [(f'latency p99 <= 5 ms (got {np.percentile(f, 99):.2f})', np.percentile(f, 99) <= 5.0),
+              (f'timer jitter p99 <= 1 ms, filter alone (got {np.median(idle_jitter):.3f})',
+               np.median(idle_jitter) <= 1.0),
+              (f'safety_filter CPU <= 30% (got {cpu["safety_filter"]:.1f}%)', cpu['safety_filter'] <= 30.0),
+              (f'/cmd/safe at 100 +/- 5 Hz (got {rate:.1f})', 95 <= rate <= 105)]
+    for text, ok in checks:
+        print(f'{"PASS" if ok else "FAIL"}  {text}')
+    return 0 if all(ok for _, ok in checks) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,35 @@
+"""Baseline for bench_nodes: the cheapest node that turns /odom into a stamped command.
+
+It republishes each /odom as a Vector3Stamped with the same stamp on /bench/relay, so the
+latency and CPU it costs are rclpy and DDS alone, measured in the same run as the filter.
+"""
+import rclpy
+from geometry_msgs.msg import Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+
+from lcbf_ros.qos import STREAM
+
+
+def main():
+    rclpy.init()
+    node = rclpy.create_node('bench_relay')
+    pub = node.create_publisher(Vector3Stamped, '/bench/relay', STREAM)
+
+    def relay(msg):
+        out = Vector3Stamped()
+        out.header.stamp = msg.header.stamp
+        pub.publish(out)
+
+    node.create_subscription(Odometry, '/odom', relay, STREAM)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

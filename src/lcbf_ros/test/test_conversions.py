@@ -1,0 +1,73 @@
+"""The Odometry, command and map mappings: exact round trips and the REP-103 axes."""
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+
+from lcbf_core import CubeWorld, models
+from lcbf_ros.conversions import (input_to_msg, markers_to_world, msg_to_input, odom_to_state,
+                                  quaternion_from_rpy, rotation, rpy_from_quaternion, state_to_odom,
+                                  world_to_markers)
+
+
+@pytest.mark.parametrize('name', ['uav10', 'planar_two_rotor'])
+def test_state_round_trip(name):
+    model = models.get(name)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        x = rng.normal(size=model.n)
+        x[list(model.position_index)] *= 10
+        angles = [i for i, n in enumerate(model.state_names) if n.startswith('th')]
+        x[angles] = rng.uniform(-1.5, 1.5, len(angles))     # tilts below 90 degrees: rpy is unique
+        back = odom_to_state(model, state_to_odom(model, x, Time()))
+        np.testing.assert_allclose(back, x, atol=1e-9)
+
+
+def test_uav_axes_follow_rep_103():
+    model = models.get('uav10')
+    x = model.equilibrium([1.0, 2.0, 3.0])
+    x[2] = 0.1            # thx: tilts the thrust toward +x
+    x[6] = 0.2            # thy: tilts it toward +y
+    x[1] = 0.5            # vx
+    msg = state_to_odom(model, x, Time())
+    assert (msg.pose.pose.position.x, msg.pose.pose.position.y, msg.pose.pose.position.z) == (1.0, 2.0, 3.0)
+    roll, pitch, yaw = rpy_from_quaternion(msg.pose.pose.orientation)
+    thrust = rotation(roll, pitch, yaw) @ np.array([0, 0, 1.0])
+    assert thrust[0] > 0 and thrust[1] > 0
+    assert pitch == pytest.approx(0.1) and roll == pytest.approx(-0.2)
+    assert msg.header.frame_id == 'map' and msg.child_frame_id == 'base_link'
+
+
+def test_planar_lives_in_the_x_z_plane():
+    model = models.get('planar_two_rotor')
+    msg = state_to_odom(model, np.array([1.0, 0.0, 4.0, 0.0, 0.3, 0.0]), Time())
+    assert (msg.pose.pose.position.x, msg.pose.pose.position.z) == (1.0, 4.0)
+    assert rpy_from_quaternion(msg.pose.pose.orientation)[1] == pytest.approx(0.3)
+
+
+def test_quaternion_round_trip():
+    rng = np.random.default_rng(1)
+    for roll, pitch, yaw in rng.uniform(-1.4, 1.4, (100, 3)):
+        back = rpy_from_quaternion(quaternion_from_rpy(roll, pitch, yaw))
+        np.testing.assert_allclose(back, [roll, pitch, yaw], atol=1e-12)
+
+
+def test_inputs_round_trip():
+    for name in ('uav10', 'planar_two_rotor'):
+        model = models.get(name)
+        u = np.arange(1.0, model.m + 1)
+        np.testing.assert_array_equal(msg_to_input(model, input_to_msg(u, Time())), u)
+    assert math.isnan(msg_to_input(models.get('uav10'), input_to_msg([math.nan, 0, 0], Time()))[0])
+
+
+@pytest.mark.parametrize('k', [2, 3])
+def test_map_round_trip(k):
+    rng = np.random.default_rng(k)
+    centers = rng.uniform(0, 20, (30, k))
+    sizes = rng.choice([0.38, 1.0, 2.0], 30)
+    world = CubeWorld(centers, sizes, bounds=(np.zeros(k), np.full(k, 20.0)))
+    back = markers_to_world(k, world_to_markers(world, Time()))
+    assert sorted(back.keys()) == sorted(world.keys())
+    np.testing.assert_allclose(back.bounds[0], world.bounds[0])
+    np.testing.assert_allclose(back.bounds[1], world.bounds[1])
