@@ -25,8 +25,8 @@ class Param:
     read_only: bool = False    # a change at run time would be unsafe
 
 
-MODEL = Param('model', 'uav10', 'robot model: planar_two_rotor, uav10 or tello_translational',
-              choices=('planar_two_rotor', 'uav10', 'tello_translational'), read_only=True)
+MODEL = Param('model', 'uav10', 'robot model: planar_two_rotor or uav10',
+              choices=('planar_two_rotor', 'uav10'), read_only=True)
 RADIUS = Param('robot_radius', 0.2, 'robot radius r (m), Table I', 0.0, 5.0, read_only=True)
 
 SECTIONS = {

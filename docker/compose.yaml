@@ -1,0 +1,23 @@
+# A ground station on the host network: the four nodes as separate services sharing one
+# parameter file, visible to every ROS 2 machine on the LAN (same ROS_DOMAIN_ID).
+x-node: &node
+  image: lcbf
+  build: {context: .., dockerfile: docker/Dockerfile}
+  network_mode: host
+  ipc: host
+  environment: {ROS_DOMAIN_ID: "${ROS_DOMAIN_ID:-0}"}
+  volumes: ["../config:/ws/config:ro"]
+
+services:
+  map_server:
+    <<: *node
+    command: [ros2, run, lcbf_ros, map_server, --ros-args, --params-file, config/uav3d_sim.yaml]
+  planner:
+    <<: *node
+    command: [ros2, run, lcbf_ros, planner, --ros-args, --params-file, config/uav3d_sim.yaml]
+  safety_filter:
+    <<: *node
+    command: [ros2, run, lcbf_ros, safety_filter, --ros-args, --params-file, config/uav3d_sim.yaml]
+  sim_plant:
+    <<: *node
+    command: [ros2, run, lcbf_ros, sim_plant, --ros-args, --params-file, config/uav3d_sim.yaml]
