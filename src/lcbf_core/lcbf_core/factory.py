@@ -34,9 +34,14 @@ def world_from(map_cfg):
     return CubeWorld(centers, sizes, bounds=(lo, hi))
 
 
+def model_from(section):
+    """The section's model with its model_constants."""
+    return models.from_constants(section['model'], section['model_constants'])
+
+
 def model_and_clf(filter_cfg):
     """(model, P, R) for the safety_filter section: the model and the LQR CLF of eq. (20)."""
-    model = models.get(filter_cfg['model'])
+    model = model_from(filter_cfg)
     Q, R = clf_weights(model, filter_cfg)
     return model, clf.lqr(model, Q, R), R
 
@@ -52,6 +57,6 @@ def make_filter(config, world):
 def make_planner(config, world, seed=None):
     """The planner section's NominalPlanner."""
     p = config['planner']
-    return NominalPlanner(models.get(p['model']), world, grid_cell=p['grid_cell'], robot_radius=p['robot_radius'],
+    return NominalPlanner(model_from(p), world, grid_cell=p['grid_cell'], robot_radius=p['robot_radius'],
                           plan_clearance=p['plan_clearance'], replan_distance=p['replan_distance'],
                           goal_tolerance=p['goal_tolerance'], seed=p['seed'] if seed is None else seed)

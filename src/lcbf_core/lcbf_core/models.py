@@ -5,6 +5,7 @@ embedding T (n, k) of the translation (the position coordinates), the input
 box [u_min, u_max] and the equilibrium (hover) input u_eq.  Constants are
 keyword arguments whose defaults are the paper's values.
 """
+import inspect
 from dataclasses import dataclass, field
 from typing import Callable, Tuple
 
@@ -130,7 +131,44 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
     )
 
 
-_REGISTRY = {'planar_two_rotor': planar_two_rotor, 'uav10': uav10}
+def tello_translational(gain_xy=1.0, gain_z=0.8, tau_xy=0.5, tau_z=0.3, stick_max=1.0) -> Model:
+    """Translational model of the Tello / Robomaster TT under its own autopilot (Table I(c)).
+
+    The paper says only "simplified nonlinear dynamic model of the translational subsystem".
+    The Tello's autopilot tracks rc sticks as velocity set-points, so each ENU axis is
+    p' = v, v' = (gain u - v) / tau: x = [px, vx, py, vy, pz, vz] (m, m/s), u = stick
+    fractions [ux, uy, uz] in [-stick_max, stick_max] along east, north, up; hover u = 0.
+    gain (m/s at full stick) and tau (s) are to be fitted to the drone (scripts/fit_tello.py).
+    """
+    gains = np.array([gain_xy, gain_xy, gain_z])
+    taus = np.array([tau_xy, tau_xy, tau_z])
+
+    def f(x):
+        v = x[[1, 3, 5]]
+        out = np.zeros(6)
+        out[[0, 2, 4]] = v
+        out[[1, 3, 5]] = -v / taus
+        return out
+
+    g_matrix = np.zeros((6, 3))
+    g_matrix[[1, 3, 5], [0, 1, 2]] = gains / taus
+
+    def g(x):
+        return g_matrix
+
+    return Model(
+        name='tello_translational',
+        state_names=('px', 'vx', 'py', 'vy', 'pz', 'vz'),
+        input_names=('ux', 'uy', 'uz'),
+        position_index=(0, 2, 4),
+        f=f, g=g,
+        u_min=np.full(3, -float(stick_max)), u_max=np.full(3, float(stick_max)),
+        u_eq=np.zeros(3),
+        params={'gain_xy': gain_xy, 'gain_z': gain_z, 'tau_xy': tau_xy, 'tau_z': tau_z, 'stick_max': stick_max},
+    )
+
+
+_REGISTRY = {'planar_two_rotor': planar_two_rotor, 'uav10': uav10, 'tello_translational': tello_translational}
 
 
 def get(name: str, **params) -> Model:
@@ -144,3 +182,16 @@ def get(name: str, **params) -> Model:
 
 def names():
     return sorted(_REGISTRY)
+
+
+def constant_names(name):
+    """The constants of model `name`, in the order `from_constants` takes them."""
+    return tuple(inspect.signature(_REGISTRY[name]).parameters)
+
+
+def from_constants(name, values=()):
+    """Model `name` with its first len(values) constants (in constant_names order) replaced."""
+    keys = constant_names(name) if name in _REGISTRY else ()
+    if len(values) > len(keys):
+        raise ValueError(f'model_constants: {name} has {len(keys)} constants {list(keys)}, got {len(values)}')
+    return get(name, **dict(zip(keys, values)))

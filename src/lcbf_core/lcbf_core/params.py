@@ -25,8 +25,10 @@ class Param:
     read_only: bool = False    # a change at run time would be unsafe
 
 
-MODEL = Param('model', 'uav10', 'robot model: planar_two_rotor or uav10',
-              choices=('planar_two_rotor', 'uav10'), read_only=True)
+MODEL = Param('model', 'uav10', 'robot model: planar_two_rotor, uav10 or tello_translational',
+              choices=('planar_two_rotor', 'uav10', 'tello_translational'), read_only=True)
+CONSTANTS = Param('model_constants', [], "the model's constants in the order of models.constant_names; "
+                  'empty: the defaults (the paper\'s values)', -1e6, 1e6, read_only=True)
 RADIUS = Param('robot_radius', 0.2, 'robot radius r (m), Table I', 0.0, 5.0, read_only=True)
 
 SECTIONS = {
@@ -43,6 +45,7 @@ SECTIONS = {
     ),
     'planner': (
         MODEL,
+        CONSTANTS,
         Param('grid_cell', 0.5, 'A* grid cell (m), Table I', 0.01, 10.0),
         RADIUS,
         Param('plan_clearance', 0.5, 'extra inflation of obstacles for A* beyond the robot radius (m)',
@@ -54,6 +57,7 @@ SECTIONS = {
     ),
     'safety_filter': (
         MODEL,
+        CONSTANTS,
         Param('b', 1.5, 'CLF level bound b, Table I', 1e-6, 1e6, read_only=True),
         Param('dq', 0.2, 'lattice step dq (m), Table I', 1e-3, 10.0, read_only=True),
         RADIUS,
@@ -73,6 +77,7 @@ SECTIONS = {
     ),
     'sim_plant': (
         MODEL,
+        CONSTANTS,
         Param('start', [2.0, 2.0, 2.0], 'initial position, at rest (m)', -1e6, 1e6, length=(2, 3)),
         Param('integration_step', 1e-3, 'RK4 step (s)', 1e-5, 0.1),
         Param('odom_rate', 100.0, 'rate of /odom (Hz)', 1.0, 1000.0),

@@ -100,7 +100,7 @@ def astar(grid, start, goal):
 
 
 def bang_bang(model, axis, sign, rng):
-    """The nominal input for a move along +-axis: (21) planar, (25) quadrotor."""
+    """The nominal input for a move along +-axis: (21) planar, (25) quadrotor, full stick for the Tello."""
     if model.name == 'planar_two_rotor':
         top = model.u_max[0]
         table = {(0, 1): [top, 0.0], (0, -1): [0.0, top], (1, 1): [top, top], (1, -1): [0.0, 0.0]}   # (21)
@@ -113,6 +113,10 @@ def bang_bang(model, axis, sign, rng):
             u[2] = model.u_max[2] if sign > 0 else model.u_min[2]
         else:
             u[axis] = sign * tilt
+        return u
+    if model.name == 'tello_translational':
+        u = np.zeros(3)                   # full stick along the move, like (25) without the delta
+        u[axis] = sign * model.u_max[axis]
         return u
     raise ValueError(f'no bang-bang nominal for model {model.name!r}')
 

@@ -6,11 +6,13 @@ State <-> nav_msgs/Odometry, per model:
     twist.angular = (-wy, wx, 0) so the mapping is exact both ways.
   planar_two_rotor [px, vx, py, vy, theta, omega]: the vertical plane x-z, position (px, 0, py),
     pitch = theta, twist.angular.y = omega.
+  tello_translational [px, vx, py, vy, pz, vz]: position and velocity; level attitude.
 twist.linear is the velocity in base_link (the Odometry convention): R' v.  The mapping is exact
 both ways for tilts below 90 degrees.
 
 Inputs <-> geometry_msgs/Vector3Stamped (x, y, z) = the model's inputs in order:
-  uav10 (ux pitch rad, uy roll-equivalent rad, uz thrust m/s^2); planar (f1, f2, 0).
+  uav10 (ux pitch rad, uy roll-equivalent rad, uz thrust m/s^2); planar (f1, f2, 0);
+  tello_translational (stick fractions east, north, up in [-1, 1]).
 
 Maps <-> visualization_msgs/MarkerArray: one CUBE_LIST marker per cube size (ns 'obstacles')
 and one CUBE (ns 'bounds') for the map's bounds.  Planar maps live in the x-z plane.
@@ -59,6 +61,9 @@ def _split(model, x):
     if model.name == 'planar_two_rotor':
         px, vx, py, vy, theta, omega = x
         return np.array([px, 0.0, py]), np.array([vx, 0.0, vy]), 0.0, theta, np.array([0.0, omega, 0.0])
+    if model.name == 'tello_translational':
+        px, vx, py, vy, pz, vz = x
+        return np.array([px, py, pz]), np.array([vx, vy, vz]), 0.0, 0.0, np.zeros(3)
     raise ValueError(f'no Odometry mapping for model {model.name!r}')
 
 
@@ -67,6 +72,8 @@ def _join(model, p, v, roll, pitch, w):
         return np.array([p[0], v[0], pitch, w[1], p[1], v[1], -roll, -w[0], p[2], v[2]])
     if model.name == 'planar_two_rotor':
         return np.array([p[0], v[0], p[2], v[2], pitch, w[1]])
+    if model.name == 'tello_translational':
+        return np.array([p[0], v[0], p[1], v[1], p[2], v[2]])
     raise ValueError(f'no Odometry mapping for model {model.name!r}')
 
 

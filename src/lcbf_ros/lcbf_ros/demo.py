@@ -104,8 +104,7 @@ def fly(config_path, out_dir, install, timeout, domain_id):
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from lcbf_core import models
-    from lcbf_core.factory import world_from
+    from lcbf_core.factory import model_from, world_from
     from lcbf_core.params import load_config
     from lcbf_core.report import write_run
     from lcbf_core.sim import ScenarioResult
@@ -115,7 +114,7 @@ def fly(config_path, out_dir, install, timeout, domain_id):
     from .recorder import McapRecorder
 
     config = load_config(config_path)
-    model = models.get(config['safety_filter']['model'])
+    model = model_from(config['safety_filter'])
     world = world_from(config['map_server'])
     start = np.array(config['sim_plant']['start'], float)
     goal = np.array(config['lcbf_sim']['goal'], float)

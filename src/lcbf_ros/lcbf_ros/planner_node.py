@@ -11,8 +11,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
-from lcbf_core.factory import make_planner
-from lcbf_core import models
+from lcbf_core.factory import make_planner, model_from
 
 from . import diagnostics
 from .conversions import from_enu, input_to_msg, markers_to_world, odom_to_state, route_to_path
@@ -24,7 +23,7 @@ class PlannerNode(Node):
     def __init__(self, **node_options):
         super().__init__('planner', **node_options)
         self.params = declare(self, 'planner')
-        self.k = models.get(self.params['model']).k
+        self.k = model_from(self.params).k
         self.planner = None
         self.goal = None
         self.x = None

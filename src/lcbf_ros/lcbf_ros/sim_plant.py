@@ -14,7 +14,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from lcbf_core import models
+from lcbf_core.factory import model_from
 from lcbf_core.sim import rk4_step
 
 from .conversions import markers_to_world, msg_to_input, state_to_odom
@@ -26,7 +26,7 @@ class SimPlant(Node):
     def __init__(self, **node_options):
         super().__init__('sim_plant', **node_options)
         self.params = declare(self, 'sim_plant')
-        self.model = models.get(self.params['model'])
+        self.model = model_from(self.params)
         if len(self.params['start']) != self.model.k:
             raise ValueError(f"sim_plant: start needs {self.model.k} coordinates for {self.model.name}")
         self.rng = np.random.default_rng(0)

@@ -11,7 +11,7 @@ from lcbf_ros.conversions import (input_to_msg, markers_to_world, msg_to_input, 
                                   world_to_markers)
 
 
-@pytest.mark.parametrize('name', ['uav10', 'planar_two_rotor'])
+@pytest.mark.parametrize('name', ['uav10', 'planar_two_rotor', 'tello_translational'])
 def test_state_round_trip(name):
     model = models.get(name)
     rng = np.random.default_rng(0)
