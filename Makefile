@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.requirements-installed
-PACKAGES := src/lcbf_core src/lcbf_ros
+PACKAGES := src/lcbf_core src/lcbf_ros src/lcbf_tello
 
 # Run the packages from source; the venv's prefix lets ament_index find the ROS messages.
 export PYTHONPATH := $(subst $(eval) ,:,$(addprefix $(CURDIR)/,$(PACKAGES)))

@@ -1,5 +1,13 @@
-"""Print the README's parameter tables from lcbf_core.params (the one declaration)."""
+"""The README's parameter tables from lcbf_core.params (the one declaration).
+
+python scripts/param_tables.py            print them
+python scripts/param_tables.py README.md  rewrite them in place, between the params markers
+"""
+import sys
+
 from lcbf_core.params import SECTIONS
+
+BEGIN, END = '<!-- params:begin -->', '<!-- params:end -->'
 
 
 def table(section):
@@ -16,6 +24,15 @@ def table(section):
     return '\n'.join(rows)
 
 
+def all_tables():
+    return '\n'.join(f'### {section}\n\n{table(section)}\n' for section in SECTIONS)
+
+
 if __name__ == '__main__':
-    for section in SECTIONS:
-        print(f'### {section}\n\n{table(section)}\n')
+    if len(sys.argv) > 1:
+        text = open(sys.argv[1]).read()
+        head, rest = text.split(BEGIN)
+        _, tail = rest.split(END)
+        open(sys.argv[1], 'w').write(f'{head}{BEGIN}\n{all_tables()}{END}{tail}')
+    else:
+        print(all_tables())

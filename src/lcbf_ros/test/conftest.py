@@ -1,20 +1,9 @@
-import itertools
-import os
 import pathlib
 
 import pytest
 import yaml
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]
-_domains = itertools.count(int(os.environ.get('LCBF_TEST_DOMAIN_BASE', '60')) + os.getpid() % 40)
-
-
-@pytest.fixture
-def domain_id():
-    """A ROS_DOMAIN_ID of its own for each test, so tests do not see each other."""
-    return next(_domains) % 230
-
-
 SMALL_MAP = {'bounds': {'min': [0, 0, 0], 'max': [10, 10, 10]},
              'obstacles': [{'center': [5, 5, 5], 'size': 2.0}, {'center': [3, 7, 4], 'size': 2.0},
                            {'center': [7, 3, 6], 'size': 2.0}, {'center': [5, 5, 8.5], 'size': 2.0}]}

@@ -1,0 +1,225 @@
+"""tello_bridge: /cmd/safe to Tello rc sticks at a steady rate, Tello state to /odom, with watchdogs.
+
+- rc a b c d every 1/rc_rate while flying, from the newest /cmd/safe (tello_translational stick
+  fractions, ENU); none fresher than cmd_timeout: rc 0 0 0 0 (the Tello's hover) and WARN.
+- /odom from pose_source; /tello/battery (sensor_msgs/BatteryState); link, height, time of flight
+  and temperature on /diagnostics.
+- no state packet for link_timeout: link lost, ERROR, `command` resent every second.
+- battery below battery_land_threshold while flying: land.  keepalive every keepalive_period.
+- ~/takeoff, ~/land, ~/emergency (std_srvs/Trigger) wait on the link's worker thread, not the
+  executor's; every command is retried command_retries times with command_timeout each, then reported.
+- SIGINT or SIGTERM: land if flying, close the sockets, exit 0.
+"""
+import sys
+import time
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from sensor_msgs.msg import BatteryState
+from std_srvs.srv import Trigger
+
+from lcbf_core import models
+from lcbf_core.maps import MapError
+from lcbf_core.params import ConfigError
+from lcbf_ros import diagnostics
+from lcbf_ros.conversions import msg_to_input, state_to_odom
+from lcbf_ros.executors import QueuedTaskSafeExecutor
+from lcbf_ros.node_params import declare
+from lcbf_ros.qos import STREAM
+
+from .link import TelloLink
+from .sticks import rc_from_command
+
+VELOCITY_SIGMA = 0.05       # m/s: error of one velocity sample, integrated into the position
+
+
+class TelloBridge(Node):
+    def __init__(self, **node_options):
+        super().__init__('tello_bridge', **node_options)
+        self.params = declare(self, 'tello_bridge')
+        self.model = models.get('tello_translational')
+        p = self.params
+        self.link = TelloLink(p['tello_host'], p['command_timeout'], p['command_retries'])
+        self.command_wait = (p['command_retries'] + 1) * p['command_timeout'] + 1.0
+        self.flying = False
+        self.landing = False
+        self.u = None
+        self.u_time = -np.inf
+        self.hovering = False
+        self.last_state_time = None
+        self.started = time.monotonic()
+        self.position = np.array(p['origin'], float)
+        self.position_var = 0.0
+        self.external = None
+        self.telemetry = None
+        self.pending_connect = None
+        self.last_connect_try = -np.inf
+        self.odom_pub = self.create_publisher(Odometry, '/odom', STREAM)
+        self.battery_pub = self.create_publisher(BatteryState, '/tello/battery', 10)
+        self.diag = diagnostics.Reporter(self)
+        self.create_subscription(Vector3Stamped, '/cmd/safe', self.on_command, STREAM)
+        if p['pose_source'] == 'external':
+            self.create_subscription(PoseStamped, p['pose_topic'], self.on_external_pose, STREAM)
+        timers = MutuallyExclusiveCallbackGroup()
+        self.create_timer(1.0 / p['rc_rate'], self.on_rc_timer, callback_group=timers)
+        self.create_timer(0.02, self.on_poll, callback_group=timers)
+        self.create_timer(p['keepalive_period'], self.on_keepalive, callback_group=timers)
+        services = ReentrantCallbackGroup()
+        for name in ('takeoff', 'land', 'emergency'):
+            self.create_service(Trigger, f'~/{name}', self.service(name), callback_group=services)
+        self.connect()
+
+    # --- link ---------------------------------------------------------------------------
+    def connect(self):
+        self.last_connect_try = time.monotonic()
+        self.pending_connect = self.link.command('command')
+
+    def run(self, text):
+        """(ok, response) of a command, waited for here (a service thread), bounded."""
+        try:
+            return self.link.command(text).result(timeout=self.command_wait)
+        except Exception as e:           # a timeout or a socket error: report, never hang
+            return False, f'{type(e).__name__}: {e}'
+
+    def service(self, name):
+        def handle(request, response):
+            if name == 'takeoff' and self.flying:
+                response.success, response.message = True, 'already flying'
+                return response
+            ok, reply = self.run(name)
+            if ok:
+                self.flying = name == 'takeoff'
+            response.success = ok
+            response.message = f'{name}: {reply}' if ok else f'{name} failed after ' \
+                f'{self.params["command_retries"] + 1} tries: {reply}'
+            (self.get_logger().info if ok else self.get_logger().error)(response.message)
+            return response
+        return handle
+
+    # --- callbacks ----------------------------------------------------------------------
+    def on_command(self, msg):
+        self.u, self.u_time = msg_to_input(self.model, msg), time.monotonic()
+
+    def on_external_pose(self, msg):
+        p = msg.pose.position
+        self.external = np.array([p.x, p.y, p.z])
+
+    def on_rc_timer(self):
+        if not self.flying or self.landing:
+            return
+        fresh = self.u is not None and time.monotonic() - self.u_time <= self.params['cmd_timeout']
+        yaw = self.telemetry.yaw_deg if self.telemetry is not None else 0.0
+        self.link.rc(*(rc_from_command(self.u, yaw) if fresh else (0, 0, 0, 0)))
+        if not fresh and not self.hovering:
+            self.get_logger().warning('no fresh /cmd/safe: rc 0 0 0 0 (hover)')
+        self.hovering = not fresh
+
+    def on_keepalive(self):
+        if self.flying and not self.landing:
+            self.link.command('keepalive')
+
+    def on_poll(self):
+        now = time.monotonic()
+        telemetry = self.link.new_state()
+        if telemetry is not None:
+            dt = 0.0 if self.last_state_time is None else now - self.last_state_time
+            self.last_state_time = now
+            self.telemetry = telemetry
+            self.publish_state(telemetry, dt)
+            if self.flying and not self.landing and telemetry.battery_pct < self.params['battery_land_threshold']:
+                self.get_logger().error(f'battery {telemetry.battery_pct}%: landing')
+                self.land_async()
+        since = now - (self.last_state_time if self.last_state_time is not None else self.started)
+        if since > self.params['link_timeout']:
+            self.diag.report(diagnostics.ERROR, f'link lost: no state packet for {since:.1f} s',
+                             {'link': 'lost', 'host': self.params['tello_host']})
+            if now - self.last_connect_try > 1.0 and (self.pending_connect is None or self.pending_connect.done()):
+                self.connect()
+        elif self.telemetry is not None:
+            t = self.telemetry
+            self.diag.report(diagnostics.OK, 'flying' if self.flying else 'connected', lambda: {
+                'link': 'ok', 'height_m': t.height_m, 'tof_m': t.tof_m, 'temperature_c': t.temperature_c,
+                'battery_pct': t.battery_pct, 'pose_source': self.params['pose_source']})
+
+    def land_async(self):
+        self.landing = True
+        future = self.link.command('land')
+
+        def done(f):
+            ok = f.result()[0] if not f.exception() else False
+            self.flying = self.flying and not ok
+            self.landing = False
+        future.add_done_callback(done)
+
+    # --- state --------------------------------------------------------------------------
+    def publish_state(self, t, dt):
+        origin = np.array(self.params['origin'], float)
+        source = self.params['pose_source']
+        if source == 'external' and self.external is not None:
+            position, var_xy, var_z = self.external.copy(), 1e-4, 1e-4
+        elif source == 'mission_pad' and t.pad_position_m is not None:
+            position, var_xy, var_z = origin + t.pad_position_m, 1e-3, 1e-3
+        else:                # integrate the velocity (its error grows), height from the Tello's own h
+            self.position_var += (VELOCITY_SIGMA * dt) ** 2
+            xy = self.position[:2] + t.velocity_enu[:2] * dt
+            position, var_xy, var_z = np.array([xy[0], xy[1], origin[2] + t.height_m]), self.position_var, 1e-4
+        self.position = position
+        x = np.array([position[0], t.velocity_enu[0], position[1], t.velocity_enu[1], position[2],
+                      t.velocity_enu[2]])
+        msg = state_to_odom(self.model, x, self.get_clock().now().to_msg())
+        cov = np.zeros(36)
+        cov[0] = cov[7] = var_xy
+        cov[14] = var_z
+        cov[21] = cov[28] = cov[35] = 1e6        # attitude is not estimated
+        msg.pose.covariance = cov.tolist()
+        twist_cov = np.zeros(36)
+        twist_cov[0] = twist_cov[7] = twist_cov[14] = 0.01
+        msg.twist.covariance = twist_cov.tolist()
+        self.odom_pub.publish(msg)
+        battery = BatteryState()
+        battery.header.stamp = msg.header.stamp
+        battery.percentage = t.battery_pct / 100.0
+        battery.temperature = t.temperature_c
+        battery.present = True
+        battery.voltage = battery.current = battery.charge = battery.capacity = battery.design_capacity = float('nan')
+        self.battery_pub.publish(battery)
+
+    def shutdown(self):
+        """Land if flying (bounded), then close the link."""
+        if self.flying:
+            print('[tello_bridge] shutting down while flying: landing', file=sys.stderr, flush=True)
+            self.link.rc(0, 0, 0, 0)
+            ok, reply = self.run('land')
+            print(f'[tello_bridge] land: {"ok" if ok else "FAILED: " + reply}', file=sys.stderr, flush=True)
+        self.link.close()
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    executor = QueuedTaskSafeExecutor(num_threads=3)
+    try:
+        node = TelloBridge()
+        executor.add_node(node)
+        executor.spin()
+    except (ConfigError, MapError, ValueError) as e:
+        print(f'[ERROR] refusing to start: {e}', file=sys.stderr, flush=True)
+        return 1
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.shutdown()
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

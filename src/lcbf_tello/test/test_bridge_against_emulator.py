@@ -1,0 +1,161 @@
+"""tello_bridge (the installed executable, real djitellopy) against the Tello emulator on a test host
+of its own (a network namespace; needs root and iproute2, as CI has)."""
+import os
+import shutil
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Vector3Stamped
+from nav_msgs.msg import Odometry
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import BatteryState
+from std_srvs.srv import Trigger
+
+from lcbf_ros.conversions import input_to_msg
+from lcbf_ros.demo import node_environment
+from lcbf_ros.qos import STREAM
+from lcbf_tello.testhost import EmulatedTello
+
+ROOT = os.path.join(os.path.dirname(__file__), '..', '..', '..')
+INSTALL = os.path.join(ROOT, 'install')
+pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which('ip') is None
+                                or not os.path.exists(os.path.join(INSTALL, 'lcbf_tello')),
+                                reason='needs root, iproute2 and `make build`')
+
+
+class Rig:
+    """Emulator in its namespace, the bridge process, and a probe node."""
+
+    def __init__(self, tmp_path, index, domain_id, emulator_args=(), bridge_args=()):
+        self.tello = EmulatedTello(index, str(tmp_path / 'emulator.log'), *emulator_args, install=INSTALL).start()
+        exe = os.path.join(INSTALL, 'lcbf_tello', 'lib', 'lcbf_tello', 'tello_bridge')
+        self.log = open(tmp_path / 'bridge.log', 'w')
+        self.bridge = subprocess.Popen(
+            [exe, '--ros-args', '-p', f'tello_host:={self.tello.address}', '-p', 'command_timeout:=1',
+             *bridge_args], env=node_environment(INSTALL, domain_id), stdout=self.log, stderr=subprocess.STDOUT,
+            start_new_session=True)
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.node = rclpy.create_node('probe', context=self.ctx)
+        self.executor = SingleThreadedExecutor(context=self.ctx)
+        self.executor.add_node(self.node)
+        self.cmd_pub = self.node.create_publisher(Vector3Stamped, '/cmd/safe', STREAM)
+        self.odom, self.battery, self.diags = [], [], []
+        self.node.create_subscription(Odometry, '/odom', self.odom.append, STREAM)
+        self.node.create_subscription(BatteryState, '/tello/battery', self.battery.append, 10)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: self.diags.append(
+            (time.time(), m.status[0].level, m.status[0].message)), 10)
+
+    def spin(self, seconds, until=lambda: False, command=None):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < seconds and not until():
+            if command is not None:
+                self.cmd_pub.publish(input_to_msg(command, self.node.get_clock().now().to_msg()))
+            self.executor.spin_once(timeout_sec=0.01)
+        return until()
+
+    def call(self, service, timeout=10.0):
+        client = self.node.create_client(Trigger, f'/tello_bridge/{service}')
+        assert client.wait_for_service(timeout_sec=10.0)
+        future = client.call_async(Trigger.Request())
+        self.spin(timeout, until=future.done)
+        assert future.done(), f'{service} did not answer within {timeout} s'
+        return future.result()
+
+    def rc_lines(self, since=0.0):
+        return [(t, text) for t, text in self.tello.received() if text.startswith('rc ') and t >= since]
+
+    def close(self):
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.ctx)
+        if self.bridge.poll() is None:
+            os.killpg(self.bridge.pid, signal.SIGKILL)
+            self.bridge.wait()
+        self.tello.remove()
+        self.log.close()
+
+
+@pytest.fixture
+def rig_factory(tmp_path, domain_id):
+    rigs = []
+
+    def make(*emulator_args, bridge_args=()):
+        rig = Rig(tmp_path, domain_id, domain_id, emulator_args, bridge_args)
+        rigs.append(rig)
+        return rig
+    yield make
+    for rig in rigs:
+        rig.close()
+
+
+def test_connect_takeoff_rc_stream_and_hover_on_command_loss(rig_factory):
+    rig = rig_factory()
+    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5 and rig.battery), 'no /odom or battery from the bridge'
+    assert rig.tello.received()[0][1] == 'command'
+    assert rig.call('takeoff').success
+    # 0.5 east (+x): at yaw 0 that is forward, rc b = 50
+    t_start = time.time()
+    rig.spin(3.0, command=np.array([0.5, 0.0, 0.0]))
+    t_stop = time.time()
+    lines = rig.rc_lines(t_start + 0.5)
+    moving = [(t, text) for t, text in lines if t < t_stop]
+    assert moving and all(text == 'rc 0 50 0 0' for _, text in moving), moving[:5]
+    rate = (len(moving) - 1) / (moving[-1][0] - moving[0][0])
+    print(f'rc stream at {rate:.1f} Hz')
+    assert 18.0 <= rate <= 22.0
+    rig.spin(1.0)                                   # no more /cmd/safe
+    after = [(t, text) for t, text in rig.rc_lines(t_stop)]
+    first_hover = min(t for t, text in after if text == 'rc 0 0 0 0')
+    print(f'hover {1e3 * (first_hover - t_stop):.0f} ms after the last /cmd/safe')
+    assert first_hover - t_stop <= 0.150
+    assert all(text == 'rc 0 0 0 0' for t, text in after if t > first_hover)
+    # the emulator flew east under the rc stream, and /odom (integrated velocity) saw it
+    x = [m.pose.pose.position.x for m in rig.odom]
+    assert max(x) > 0.5
+
+
+def test_link_loss_is_reported(rig_factory):
+    rig = rig_factory()
+    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    rig.tello.kill_emulator()
+    killed = time.time()
+    assert rig.spin(3.0, until=lambda: any(t > killed and lvl == DiagnosticStatus.ERROR and 'link lost' in msg
+                                           for t, lvl, msg in rig.diags))
+    rig.tello.run_emulator()                       # it comes back: the bridge reconnects
+    assert rig.spin(6.0, until=lambda: any(t > killed + 0.5 and lvl == DiagnosticStatus.OK
+                                           for t, lvl, msg in rig.diags))
+
+
+def test_lands_on_low_battery(rig_factory):
+    rig = rig_factory('--battery', '14')
+    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.call('takeoff').success
+    assert rig.spin(4.0, until=lambda: any(text == 'land' for _, text in rig.tello.received()))
+
+
+def test_lands_on_shutdown_and_exits_0(rig_factory):
+    rig = rig_factory()
+    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.call('takeoff').success
+    rig.spin(0.5, command=np.zeros(3))
+    os.killpg(rig.bridge.pid, signal.SIGTERM)
+    assert rig.bridge.wait(15) == 0
+    assert any(text == 'land' for _, text in rig.tello.received())
+
+
+def test_lost_replies_are_retried_a_bounded_number_of_times(rig_factory):
+    rig = rig_factory('--drop-replies', 'takeoff', bridge_args=('-p', 'command_retries:=2'))
+    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    t0 = time.monotonic()
+    result = rig.call('takeoff', timeout=15.0)
+    elapsed = time.monotonic() - t0
+    assert not result.success and 'failed after 3 tries' in result.message
+    assert sum(text == 'takeoff' for _, text in rig.tello.received()) == 3
+    assert elapsed < 3 * 1 + 2.0                   # 3 tries of command_timeout = 1 s, no 7 s waits
+    assert rig.bridge.poll() is None               # and the bridge is still up
