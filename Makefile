@@ -9,7 +9,7 @@ PACKAGES := src/lcbf_core src/lcbf_ros src/lcbf_tello
 export PYTHONPATH := $(subst $(eval) ,:,$(addprefix $(CURDIR)/,$(PACKAGES)))
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 
-.PHONY: setup build test bench demo sim reproduce clean
+.PHONY: setup build test bench demo demo-tello sim reproduce clean
 
 setup: $(STAMP)
 
@@ -35,6 +35,9 @@ reproduce: setup
 
 demo: build
 	$(PY) -m lcbf_ros.demo --config config/uav3d_sim.yaml --out out/demo
+
+demo-tello: build
+	$(PY) -m lcbf_ros.demo --tello --config config/tello_hw.yaml --out out/demo-tello --timeout 90
 
 sim: setup
 	$(PY) -m lcbf_core.cli --config config/uav3d_sim.yaml --out out/sim

@@ -39,3 +39,15 @@ lcbf_sim:
     goal: [3.5, 3.5, 1.6]
     duration: 60.0
     seed: 0
+tello_bridge:
+  ros__parameters:
+    tello_host: 192.168.10.1
+    rc_rate: 20.0
+    cmd_timeout: 0.1
+    link_timeout: 0.5
+    command_timeout: 2
+    command_retries: 2
+    battery_land_threshold: 15
+    keepalive_period: 5.0
+    pose_source: velocity
+    origin: [0.5, 0.5, 0.0]

@@ -4,6 +4,10 @@ Starts map_server, planner, safety_filter and sim_plant as separate processes (t
 executables) with one parameter file, sends the goal on /goal_pose, records every topic to
 recording.mcap, stops at the goal, a collision or the timeout, and writes summary.json,
 trajectory.csv, trajectory.png and h.png.  Every process it started is ended before it returns.
+
+--tello: tello_bridge and the Tello emulator (on a test host of its own, lcbf_tello.testhost)
+replace sim_plant; the demo takes off through ~/takeoff before it sends the goal, and judges
+clearance on the emulator's true position.
 """
 import argparse
 import glob
@@ -17,11 +21,19 @@ import time
 import numpy as np
 
 NODES = ('map_server', 'sim_plant', 'safety_filter', 'planner')
+TELLO_NODES = ('map_server', 'tello_bridge', 'safety_filter', 'planner')
+PACKAGE_OF = {'tello_bridge': 'lcbf_tello'}          # the others are lcbf_ros's
+
+
+def ros_prefixes():
+    """AMENT_PREFIX_PATH with this interpreter's prefix, where pip puts the ROS wheels' share files."""
+    parts = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    return os.pathsep.join(parts if sys.prefix in parts else parts + [sys.prefix])
 
 
 def node_environment(install, domain_id):
     """The environment `source install/setup.bash` would give, for the installed executables."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1', AMENT_PREFIX_PATH=ros_prefixes())
     prefixes = sorted(glob.glob(os.path.join(install, '*', '')))
     sites = [p for prefix in prefixes for p in glob.glob(os.path.join(prefix, 'lib', 'python*', 'site-packages'))]
     env['PYTHONPATH'] = os.pathsep.join(sites + [env.get('PYTHONPATH', '')]).strip(os.pathsep)
@@ -30,17 +42,20 @@ def node_environment(install, domain_id):
     return env
 
 
-def start_nodes(install, config, domain_id, log_dir, nodes=NODES):
-    """Popen of each node's executable, in its own process group, logging to log_dir/<node>.log."""
+def start_nodes(install, config, domain_id, log_dir, nodes=NODES, extra_args=None):
+    """Popen of each node's executable, in its own process group, logging to log_dir/<node>.log.
+
+    extra_args: {node: [more --ros-args]}."""
     env = node_environment(install, domain_id)
     procs = {}
     for name in nodes:
-        exe = os.path.join(install, 'lcbf_ros', 'lib', 'lcbf_ros', name)
+        package = PACKAGE_OF.get(name, 'lcbf_ros')
+        exe = os.path.join(install, package, 'lib', package, name)
         if not os.path.exists(exe):
             raise FileNotFoundError(f'{exe} not found: run `make build` first')
         log = open(os.path.join(log_dir, f'{name}.log'), 'w')
-        procs[name] = subprocess.Popen([exe, '--ros-args', '--params-file', config], env=env, stdout=log,
-                                       stderr=subprocess.STDOUT, start_new_session=True)
+        args = [exe, '--ros-args', '--params-file', config, *(extra_args or {}).get(name, [])]
+        procs[name] = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     return procs
 
 
@@ -98,10 +113,12 @@ class Flight:
         self.routed = True
 
 
-def fly(config_path, out_dir, install, timeout, domain_id):
+def fly(config_path, out_dir, install, timeout, domain_id, tello=False):
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.context import Context
+    from rclpy.task import Future
+    from std_srvs.srv import Trigger
     from rclpy.executors import SingleThreadedExecutor
 
     from lcbf_core.factory import model_from, world_from
@@ -120,7 +137,19 @@ def fly(config_path, out_dir, install, timeout, domain_id):
     goal = np.array(config['lcbf_sim']['goal'], float)
     radius, tolerance = config['sim_plant']['robot_radius'], config['planner']['goal_tolerance']
     os.makedirs(out_dir, exist_ok=True)
-    procs = start_nodes(install, os.path.abspath(config_path), domain_id, out_dir)
+    emulator, extra, nodes = None, {}, NODES
+    if tello:
+        from lcbf_tello.testhost import EmulatedTello
+        ground = [float(start[0]), float(start[1]), 0.0]
+        track = os.path.join(out_dir, 'emulator_track.txt')
+        if os.path.exists(track):
+            os.remove(track)
+        emulator = EmulatedTello(domain_id, os.path.join(out_dir, 'emulator.log'), '--start', *map(str, ground),
+                                 '--track', track, '--constants',
+                                 *map(str, config['sim_plant']['model_constants']), install=install).start()
+        extra = {'tello_bridge': ['-p', f'tello_host:={emulator.address}', '-p', f'origin:={ground}']}
+        nodes = TELLO_NODES
+    procs = start_nodes(install, os.path.abspath(config_path), domain_id, out_dir, nodes, extra)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
     try:
@@ -138,11 +167,21 @@ def fly(config_path, out_dir, install, timeout, domain_id):
         goal_msg.header.frame_id = world.frame_id
         goal_msg.pose.position.x, goal_msg.pose.position.y, goal_msg.pose.position.z = map(float, to_enu(model.k, goal)[0])
         goal_msg.pose.orientation.w = 1.0
+        takeoff = node.create_client(Trigger, '/tello_bridge/takeoff') if tello else None
+        airborne = not tello
         t0 = time.monotonic()
         last_goal, t_goal, reached = -1.0, None, False
         while time.monotonic() - t0 < timeout:
             executor.spin_once(timeout_sec=0.02)
             now = time.monotonic()
+            if not airborne:
+                if flight.x is not None and not isinstance(takeoff, Future) and takeoff.service_is_ready():
+                    takeoff = takeoff.call_async(Trigger.Request())
+                if isinstance(takeoff, Future) and takeoff.done():
+                    if not takeoff.result().success:
+                        raise RuntimeError(f'takeoff failed: {takeoff.result().message}')
+                    airborne = True
+                continue
             if not flight.routed and now - last_goal > 0.5:       # until the planner has a route
                 goal_msg.header.stamp = node.get_clock().now().to_msg()
                 goal_pub.publish(goal_msg)
@@ -160,20 +199,29 @@ def fly(config_path, out_dir, install, timeout, domain_id):
     finally:
         rclpy.try_shutdown(context=ctx)
         codes = stop_nodes(procs)
+        if emulator is not None:
+            emulator.remove()
     rows = flight.rows
     if not rows:
         raise RuntimeError('no /safety_filter/state received: the nodes never ran')
     t = np.array([r[0] for r in rows]) - rows[0][0]
     x = np.array([r[1] for r in rows])
-    pos = x[:, list(model.position_index)]
-    clearance = world.distance(pos) - radius
+    if tello:          # judge on the emulator's true track, not on the bridge's estimate
+        truth = np.loadtxt(os.path.join(out_dir, 'emulator_track.txt'), ndmin=2)
+        airborne_track = truth[truth[:, 3] > 0.05, 1:]
+        clearance = world.distance(airborne_track) - radius if len(airborne_track) else np.array([np.inf])
+        flight.collided = flight.collided or bool(clearance.min() <= 0)
+    else:
+        clearance = world.distance(x[:, list(model.position_index)]) - radius
     result = ScenarioResult(
         t=t, x=x, u=np.array([r[2] for r in rows]), u_nom=np.array([r[3] for r in rows]),
         h=np.array([r[4] for r in rows], float), status=[r[5] for r in rows], q=np.array([r[6] for r in rows]),
         step_ms=np.array([r[7] for r in rows]), reached_goal=reached, collided=flight.collided,
         min_clearance_m=float(clearance.min()), time_to_goal_s=t_goal if reached else np.nan,
         left_map=False, method='lcbf', seed=config['planner']['seed'])
-    summary = write_run(out_dir, model, world, result, start, goal, title='node suite over DDS')
+    summary = write_run(out_dir, model, world, result, start, goal,
+                        title='tello_bridge and the emulator' if tello else 'node suite over DDS')
+    summary['clearance_from'] = 'emulator true position' if tello else '/odom'
     summary['recorded_messages'] = dict(sorted(recorder.counts.items()))
     summary['node_exit_codes'] = codes
     with open(os.path.join(out_dir, 'summary.json'), 'w') as fh:
@@ -188,9 +236,11 @@ def main(argv=None):
     parser.add_argument('--install', default='install', help='colcon install directory')
     parser.add_argument('--timeout', type=float, default=180.0, help='longest flight (s)')
     parser.add_argument('--domain-id', type=int, default=int(os.environ.get('ROS_DOMAIN_ID', '17')))
+    parser.add_argument('--tello', action='store_true', help='tello_bridge and the emulator instead of sim_plant')
     args = parser.parse_args(argv)
+    os.environ['AMENT_PREFIX_PATH'] = ros_prefixes()      # the recorder reads message definitions there
     try:
-        s = fly(args.config, args.out, args.install, args.timeout, args.domain_id)
+        s = fly(args.config, args.out, args.install, args.timeout, args.domain_id, args.tello)
     except (RuntimeError, FileNotFoundError, ValueError) as e:
         print(f'demo: error: {e}', file=sys.stderr)
         return 1

@@ -9,7 +9,7 @@ real one does), drains its battery while flying, and auto-lands below 10%.
 
 Options for faults: --loss (drop that fraction of replies and state packets), --reply-delay,
 --drop-replies CMD (never answer CMD), --battery (start level).  --log writes every datagram
-received, one line each: `<unix time> <text>`.
+received, one line each: `<unix time> <text>`; --track the true position at 10 Hz.
 """
 import argparse
 import socket
@@ -32,7 +32,7 @@ READS = {'height?': lambda e: f'{int(round(100 * e.x[4]))}dm', 'tof?': lambda e:
 
 class Emulator:
     def __init__(self, bind, start=(0.0, 0.0, 0.0), loss=0.0, reply_delay=0.0, drop_replies=(), battery=90.0,
-                 drain_per_min=2.0, log=None, seed=0, constants=()):
+                 drain_per_min=2.0, log=None, seed=0, constants=(), track=None):
         self.model = models.from_constants('tello_translational', constants)
         self.x = self.model.equilibrium(np.array(start, float))
         self.ground_z = float(start[2])
@@ -47,6 +47,7 @@ class Emulator:
         self.last_command = time.monotonic()
         self.lock = threading.Lock()
         self.log = open(log, 'a', buffering=1) if log else None
+        self.track = open(track, 'a', buffering=1) if track else None
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((bind, 8889))
         self.running = True
@@ -144,14 +145,17 @@ class Emulator:
             last = now
             if self.client and now >= next_state:
                 next_state = now + 0.1
+                if self.track:
+                    self.track.write(f'{time.time():.6f} ' + ' '.join(f'{v:.4f}' for v in self.x[[0, 2, 4]]) + '\n')
                 if not self.lost():
                     self.sock.sendto(self.state_packet().encode(), self.client)
 
     def close(self):
         self.running = False
         self.sock.close()
-        if self.log:
-            self.log.close()
+        for fh in (self.log, self.track):
+            if fh:
+                fh.close()
 
 
 def main(argv=None):
@@ -166,9 +170,10 @@ def main(argv=None):
     p.add_argument('--drain', type=float, default=2.0, help='battery drain while flying (%%/min)')
     p.add_argument('--constants', nargs='*', type=float, default=[], help='tello_translational constants')
     p.add_argument('--log', help='file receiving every datagram')
+    p.add_argument('--track', help='file receiving the true position (t x y z) at 10 Hz')
     args = p.parse_args(argv)
     emulator = Emulator(args.bind, args.start, args.loss, args.reply_delay, args.drop_replies, args.battery,
-                        args.drain, args.log, constants=args.constants)
+                        args.drain, args.log, constants=args.constants, track=args.track)
     print(f'tello_emulator: serving on {args.bind}:8889', flush=True)
     try:
         emulator.serve()
