@@ -61,6 +61,10 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     return planner.model, result
 
 
+def print_progress(fraction):
+    print(f'\rlcbf-sim: {fraction * 100:5.1f}% of the longest flight', end='', file=sys.stderr, flush=True)
+
+
 def run(args):
     config = load_config(args.config)
     world = load_map(args.map) if args.map else world_from(config['map_server'])
@@ -73,10 +77,7 @@ def run(args):
         check_free(world, point, config['sim_plant']['robot_radius'], name,
                    args.map or config['map_server']['map_file'])
     seed = config['lcbf_sim']['seed'] if args.seed is None else args.seed
-    progress = None
-    if sys.stderr.isatty():
-        def progress(fraction):
-            print(f'\rlcbf-sim: {fraction * 100:5.1f}% of the longest flight', end='', file=sys.stderr, flush=True)
+    progress = print_progress if sys.stderr.isatty() else None
     model, result = simulate(config, world, start, goal, seed, args.method, args.duration, args.noise,
                              args.delay, progress)
     if progress:

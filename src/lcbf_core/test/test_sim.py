@@ -6,7 +6,7 @@ import pytest
 import yaml
 from scipy.integrate import solve_ivp
 
-from lcbf_core import CubeWorld, LyapunovCBFFilter, clf, cli, models
+from lcbf_core import CubeWorld, cli, models
 from lcbf_core.planner import NominalPlanner
 from lcbf_core.sim import rk4_step, run_scenario
 

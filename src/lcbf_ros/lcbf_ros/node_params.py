@@ -4,6 +4,7 @@ import os
 import sys
 
 import rclpy
+import rclpy.executors
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
@@ -52,23 +53,34 @@ def params_file_dir():
     return os.getcwd()
 
 
-def spin_node(make_node, args=None):
-    """Initialise, build the node, spin until SIGINT or SIGTERM (exit 0).
+def spin_node(make_node, args=None, executor=None):
+    """Initialise, build the node, spin until SIGINT or SIGTERM (exit 0); then the node's
+    on_shutdown(), if it has one.  executor: a factory (default: single-threaded).
 
     A node given an invalid parameter or map refuses to start: the message names it, exit 1.
     """
     rclpy.init(args=args)
     node = None
+    spinner = executor() if executor else rclpy.executors.SingleThreadedExecutor()
     try:
         node = make_node()
-        rclpy.spin(node)
+        spinner.add_node(node)
+        spinner.spin()
     except (ConfigError, MapError, ValueError, ParameterException) as e:
         print(f'[ERROR] refusing to start: {e}', file=sys.stderr, flush=True)
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down under a running callback (a publish on the dead
+        # context, a destroyed handle): that is the clean stop it looks unlike
     finally:
         if node is not None:
+            if hasattr(node, 'on_shutdown'):
+                node.on_shutdown()
             node.destroy_node()
+        spinner.shutdown()
         rclpy.try_shutdown()
     return 0

@@ -3,14 +3,12 @@ rclpy 7.1's own starves callbacks), flying the small 3D map to the goal."""
 import time
 
 import numpy as np
-import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from std_msgs.msg import Bool
 
-from lcbf_core import CubeWorld
 from lcbf_core.maps import load_map
 from lcbf_ros.executors import QueuedTaskSafeExecutor
 from lcbf_ros.map_server import MapServer

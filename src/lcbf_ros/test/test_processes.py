@@ -164,3 +164,61 @@ def test_signals_end_every_node_cleanly(small_config, domain_id, tmp_path, sig):
         os.killpg(p.pid, sig)
     for name, p in procs.items():
         assert p.wait(10) == 0, f'{name} exited with {p.returncode}'
+
+
+def test_reveal_mode_publishes_cubes_as_the_robot_sees_them(small_config, domain_id, tmp_path):
+    procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path), nodes=('map_server',),
+                        extra_args={'map_server': ['-p', 'reveal_radius:=2.0', '-p', 'publish_period:=0.1']})
+    probe = Probe(domain_id)
+    try:
+        model = models.get('uav10')
+        maps = []
+        probe.node.create_subscription(MarkerArray, '/map/obstacles', maps.append, LATCHED)
+        odom = probe.node.create_publisher(Odometry, '/odom', STREAM)
+
+        def cubes():
+            return sum(len(m.points) for m in maps[-1].markers if m.ns == 'obstacles') if maps else None
+
+        def at(p, seconds):
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < seconds:
+                odom.publish(state_to_odom(model, model.equilibrium(p), probe.node.get_clock().now().to_msg()))
+                probe.spin_until(lambda: False, 0.02)
+
+        at([1.0, 1.0, 1.0], 1.5)
+        assert cubes() == 0                       # nothing within 2 m yet
+        at([5.0, 5.0, 2.5], 1.5)
+        assert cubes() == 2                       # (5, 5, 5) and (3, 7, 4) are 1.5 m away
+        late = []
+        probe.node.create_subscription(MarkerArray, '/map/obstacles', late.append, LATCHED)
+        assert probe.spin_until(lambda: late, 3.0)
+        assert sum(len(m.points) for m in late[-1].markers if m.ns == 'obstacles') == 2
+    finally:
+        probe.close()
+        stop_nodes(procs)
+
+
+def test_sim_plant_reset_service(small_config, domain_id, tmp_path):
+    from std_srvs.srv import Trigger
+    procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path), nodes=('sim_plant',))
+    probe = Probe(domain_id)
+    try:
+        model = models.get('uav10')
+        odom = []
+        probe.node.create_subscription(Odometry, '/odom', odom.append, STREAM)
+        cmd = probe.node.create_publisher(Vector3Stamped, '/cmd/safe', STREAM)
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 2.0:
+            cmd.publish(input_to_msg([np.deg2rad(10), 0.0, model.u_eq[2]], probe.node.get_clock().now().to_msg()))
+            probe.spin_until(lambda: False, 0.02)
+        assert odom and odom[-1].pose.pose.position.x > 1.6
+        client = probe.node.create_client(Trigger, '/sim_plant/reset')
+        assert client.wait_for_service(timeout_sec=5.0)
+        future = client.call_async(Trigger.Request())
+        assert probe.spin_until(future.done, 5.0) and future.result().success
+        n = len(odom)
+        assert probe.spin_until(lambda: len(odom) > n + 2, 2.0)
+        assert abs(odom[-1].pose.pose.position.x - 1.5) < 0.05
+    finally:
+        probe.close()
+        stop_nodes(procs)

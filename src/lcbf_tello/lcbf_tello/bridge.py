@@ -14,22 +14,18 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
 
 from lcbf_core import models
-from lcbf_core.maps import MapError
-from lcbf_core.params import ConfigError
 from lcbf_ros import diagnostics
 from lcbf_ros.conversions import msg_to_input, state_to_odom
 from lcbf_ros.executors import QueuedTaskSafeExecutor
-from lcbf_ros.node_params import declare
+from lcbf_ros.node_params import declare, spin_node
 from lcbf_ros.qos import STREAM
 
 from .link import TelloLink
@@ -97,7 +93,10 @@ class TelloBridge(Node):
             response.success = ok
             response.message = f'{name}: {reply}' if ok else f'{name} failed after ' \
                 f'{self.params["command_retries"] + 1} tries: {reply}'
-            (self.get_logger().info if ok else self.get_logger().error)(response.message)
+            if ok:                        # one call site per severity: rclpy's logger requires it
+                self.get_logger().info(response.message)
+            else:
+                self.get_logger().error(response.message)
             return response
         return handle
 
@@ -189,7 +188,7 @@ class TelloBridge(Node):
         battery.voltage = battery.current = battery.charge = battery.capacity = battery.design_capacity = float('nan')
         self.battery_pub.publish(battery)
 
-    def shutdown(self):
+    def on_shutdown(self):
         """Land if flying (bounded), then close the link."""
         if self.flying:
             print('[tello_bridge] shutting down while flying: landing', file=sys.stderr, flush=True)
@@ -200,25 +199,7 @@ class TelloBridge(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    executor = QueuedTaskSafeExecutor(num_threads=3)
-    try:
-        node = TelloBridge()
-        executor.add_node(node)
-        executor.spin()
-    except (ConfigError, MapError, ValueError) as e:
-        print(f'[ERROR] refusing to start: {e}', file=sys.stderr, flush=True)
-        return 1
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node(TelloBridge, args, executor=lambda: QueuedTaskSafeExecutor(num_threads=3))
 
 
 if __name__ == '__main__':

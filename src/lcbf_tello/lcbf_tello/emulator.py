@@ -7,7 +7,7 @@ it sends state packets at 10 Hz in the real format to the sender's port 8890.  I
 tello_translational model from the rc sticks, lands by itself after 15 s without a command (as the
 real one does), drains its battery while flying, and auto-lands below 10%.
 
-Options for faults: --loss (drop that fraction of replies and state packets), --reply-delay,
+--pad ID reports a mission pad under the take-off point.  Options for faults: --loss (drop that fraction of replies and state packets), --reply-delay,
 --drop-replies CMD (never answer CMD), --battery (start level).  --log writes every datagram
 received, one line each: `<unix time> <text>`; --track the true position at 10 Hz.
 """
@@ -32,7 +32,7 @@ READS = {'height?': lambda e: f'{int(round(100 * e.x[4]))}dm', 'tof?': lambda e:
 
 class Emulator:
     def __init__(self, bind, start=(0.0, 0.0, 0.0), loss=0.0, reply_delay=0.0, drop_replies=(), battery=90.0,
-                 drain_per_min=2.0, log=None, seed=0, constants=(), track=None):
+                 drain_per_min=2.0, log=None, seed=0, constants=(), track=None, pad=None):
         self.model = models.from_constants('tello_translational', constants)
         self.x = self.model.equilibrium(np.array(start, float))
         self.ground_z = float(start[2])
@@ -48,6 +48,8 @@ class Emulator:
         self.lock = threading.Lock()
         self.log = open(log, 'a', buffering=1) if log else None
         self.track = open(track, 'a', buffering=1) if track else None
+        self.pad = pad                   # mission-pad id under the take-off point, or None
+        self.start = np.array(start, float)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((bind, 8889))
         self.running = True
@@ -122,10 +124,14 @@ class Emulator:
         with self.lock:
             v = self.x[[1, 3, 5]]
             height = self.x[4] - self.ground_z
+            pad = None
+            if self.pad is not None:     # position relative to the pad (at the take-off point), in cm
+                rel = np.rint(100 * (self.x[[0, 2, 4]] - self.start)).astype(int)
+                pad = (self.pad, *rel)
             # ENU velocity to forward/right/down at yaw 0, in dm/s
             return format_state(0, 0, 0, int(round(10 * v[0])), int(round(-10 * v[1])), int(round(-10 * v[2])),
                                 int(round(100 * height)), int(self.battery), tof=int(100 * height) + 10,
-                                time_s=int(self.motor_time))
+                                time_s=int(self.motor_time), pad=pad)
 
     def serve(self):
         self.sock.settimeout(0.01)
@@ -171,9 +177,10 @@ def main(argv=None):
     p.add_argument('--constants', nargs='*', type=float, default=[], help='tello_translational constants')
     p.add_argument('--log', help='file receiving every datagram')
     p.add_argument('--track', help='file receiving the true position (t x y z) at 10 Hz')
+    p.add_argument('--pad', type=int, help='report mission pad PAD under the take-off point (SDK 3.0 fields)')
     args = p.parse_args(argv)
     emulator = Emulator(args.bind, args.start, args.loss, args.reply_delay, args.drop_replies, args.battery,
-                        args.drain, args.log, constants=args.constants, track=args.track)
+                        args.drain, args.log, constants=args.constants, track=args.track, pad=args.pad)
     print(f'tello_emulator: serving on {args.bind}:8889', flush=True)
     try:
         emulator.serve()

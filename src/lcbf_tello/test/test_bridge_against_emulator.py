@@ -95,7 +95,7 @@ def rig_factory(tmp_path, domain_id):
 
 
 def test_connect_takeoff_rc_stream_and_hover_on_command_loss(rig_factory):
-    rig = rig_factory()
+    rig = rig_factory(bridge_args=('-p', 'keepalive_period:=1.0'))
     assert rig.spin(5.0, until=lambda: len(rig.odom) > 5 and rig.battery), 'no /odom or battery from the bridge'
     assert rig.tello.received()[0][1] == 'command'
     assert rig.call('takeoff').success
@@ -118,6 +118,35 @@ def test_connect_takeoff_rc_stream_and_hover_on_command_loss(rig_factory):
     # the emulator flew east under the rc stream, and /odom (integrated velocity) saw it
     x = [m.pose.pose.position.x for m in rig.odom]
     assert max(x) > 0.5
+    assert sum(text == 'keepalive' for _, text in rig.tello.received()) >= 3     # ~4 s flown, every 1 s
+    cov = np.array(rig.odom[-1].pose.covariance)
+    assert cov[0] > np.array(rig.odom[5].pose.covariance)[0] > 0                   # integrated: it grows
+
+
+def test_external_pose_source(rig_factory):
+    from geometry_msgs.msg import PoseStamped
+    rig = rig_factory(bridge_args=('-p', 'pose_source:=external', '-p', 'pose_topic:=/mocap/tello'))
+    pub = rig.node.create_publisher(PoseStamped, '/mocap/tello', STREAM)
+    pose = PoseStamped()
+    pose.header.frame_id = 'map'
+    pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = 1.25, 2.5, 0.75
+
+    def fed():
+        pub.publish(pose)
+        return rig.odom and abs(rig.odom[-1].pose.pose.position.x - 1.25) < 1e-9
+    assert rig.spin(5.0, until=fed)
+    p = rig.odom[-1].pose.pose.position
+    assert (p.x, p.y, p.z) == (1.25, 2.5, 0.75)
+
+
+def test_mission_pad_pose_source(rig_factory):
+    rig = rig_factory('--pad', '4', '--start', '1.0', '2.0', '0.0',
+                      bridge_args=('-p', 'pose_source:=mission_pad', '-p', 'origin:=[1.0, 2.0, 0.0]'))
+    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.call('takeoff').success
+    rig.spin(2.0, command=np.array([0.0, 0.5, 0.0]))           # north
+    p = rig.odom[-1].pose.pose.position
+    assert p.y > 2.3 and abs(p.x - 1.0) < 0.05 and abs(p.z - 0.8) < 0.05
 
 
 def test_link_loss_is_reported(rig_factory):
