@@ -63,12 +63,13 @@ def spin_node(make_node, args=None, executor=None):
     node = None
     spinner = executor() if executor else rclpy.executors.SingleThreadedExecutor()
     try:
-        node = make_node()
+        try:
+            node = make_node()
+        except (ConfigError, MapError, ValueError, ParameterException) as e:
+            print(f'[ERROR] refusing to start: {e}', file=sys.stderr, flush=True)
+            return 1
         spinner.add_node(node)
         spinner.spin()
-    except (ConfigError, MapError, ValueError, ParameterException) as e:
-        print(f'[ERROR] refusing to start: {e}', file=sys.stderr, flush=True)
-        return 1
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
