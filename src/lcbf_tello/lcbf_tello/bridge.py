@@ -43,6 +43,8 @@ class TelloBridge(Node):
         self.link = TelloLink(p['tello_host'], p['command_timeout'], p['command_retries'])
         self.command_wait = (p['command_retries'] + 1) * p['command_timeout'] + 1.0
         self.flying = False
+        self.takeoff_time = -np.inf
+        self.ground_packets = 0          # consecutive state packets at height 0 while "flying"
         self.landing = False
         self.u = None
         self.u_time = -np.inf
@@ -90,6 +92,7 @@ class TelloBridge(Node):
             ok, reply = self.run(name)
             if ok:
                 self.flying = name == 'takeoff'
+                self.takeoff_time = time.monotonic()
             response.success = ok
             response.message = f'{name}: {reply}' if ok else f'{name} failed after ' \
                 f'{self.params["command_retries"] + 1} tries: {reply}'
@@ -130,6 +133,7 @@ class TelloBridge(Node):
             self.last_state_time = now
             self.telemetry = telemetry
             self.publish_state(telemetry, dt)
+            self.notice_landing(telemetry)
             if self.flying and not self.landing and telemetry.battery_pct < self.params['battery_land_threshold']:
                 self.get_logger().error(f'battery {telemetry.battery_pct}%: landing')
                 self.land_async()
@@ -144,6 +148,15 @@ class TelloBridge(Node):
             self.diag.report(diagnostics.OK, 'flying' if self.flying else 'connected', lambda: {
                 'link': 'ok', 'height_m': t.height_m, 'tof_m': t.tof_m, 'temperature_c': t.temperature_c,
                 'battery_pct': t.battery_pct, 'pose_source': self.params['pose_source']})
+
+    def notice_landing(self, t):
+        """A Tello lands by itself (its 15 s timeout, low battery, the user): after a second of h = 0
+        well past take-off, stop streaming rc and say so."""
+        on_ground = self.flying and time.monotonic() - self.takeoff_time > 5.0 and t.height_m <= 0.05
+        self.ground_packets = self.ground_packets + 1 if on_ground else 0
+        if self.ground_packets >= 10:
+            self.flying, self.ground_packets = False, 0
+            self.get_logger().warning('the drone is on the ground: it landed by itself')
 
     def land_async(self):
         self.landing = True

@@ -188,3 +188,14 @@ def test_lost_replies_are_retried_a_bounded_number_of_times(rig_factory):
     assert sum(text == 'takeoff' for _, text in rig.tello.received()) == 3
     assert elapsed < 3 * 1 + 2.0                   # 3 tries of command_timeout = 1 s, no 7 s waits
     assert rig.bridge.poll() is None               # and the bridge is still up
+
+
+def test_notices_a_landing_the_drone_made_itself(rig_factory):
+    """The emulated Tello auto-lands below 10% battery; the bridge (told never to land on battery) stops rc."""
+    rig = rig_factory('--battery', '11', '--drain', '30', bridge_args=('-p', 'battery_land_threshold:=0'))
+    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.call('takeoff').success
+    rig.spin(8.0)
+    t_end = time.time()
+    assert rig.rc_lines(t_end - 8.0), 'the bridge never streamed rc'
+    assert not rig.rc_lines(t_end - 1.0), 'rc still streaming to a drone on the ground'
