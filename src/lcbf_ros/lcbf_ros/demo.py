@@ -3,7 +3,8 @@
 Starts map_server, planner, safety_filter and sim_plant as separate processes (the installed
 executables) with one parameter file, sends the goal on /goal_pose, records every topic to
 recording.mcap, stops at the goal, a collision or the timeout, and writes summary.json,
-trajectory.csv, trajectory.png and h.png.  Every process it started is ended before it returns.
+trajectory.csv, trajectory.png and h.png (time_to_goal_s counts from the goal being sent).  Every
+process it started is ended before it returns.
 
 --tello: tello_bridge and the Tello emulator (on a test host of its own, lcbf_tello.testhost)
 replace sim_plant; the demo takes off through ~/takeoff before it sends the goal, and judges
@@ -117,7 +118,6 @@ def fly(config_path, out_dir, install, timeout, domain_id, tello=False):
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from rclpy.context import Context
-    from rclpy.task import Future
     from std_srvs.srv import Trigger
     from rclpy.executors import SingleThreadedExecutor
 
@@ -152,6 +152,7 @@ def fly(config_path, out_dir, install, timeout, domain_id, tello=False):
     procs = start_nodes(install, os.path.abspath(config_path), domain_id, out_dir, nodes, extra)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
+    recorder = None
     try:
         node = rclpy.create_node('demo_recorder', context=ctx)
         executor = SingleThreadedExecutor(context=ctx)
@@ -167,17 +168,18 @@ def fly(config_path, out_dir, install, timeout, domain_id, tello=False):
         goal_msg.header.frame_id = world.frame_id
         goal_msg.pose.position.x, goal_msg.pose.position.y, goal_msg.pose.position.z = map(float, to_enu(model.k, goal)[0])
         goal_msg.pose.orientation.w = 1.0
-        takeoff = node.create_client(Trigger, '/tello_bridge/takeoff') if tello else None
+        takeoff_client = node.create_client(Trigger, '/tello_bridge/takeoff') if tello else None
+        takeoff = None                    # the takeoff call's Future
         airborne = not tello
         t0 = time.monotonic()
-        last_goal, t_goal, reached = -1.0, None, False
+        first_goal, last_goal, t_goal, reached = None, -1.0, None, False
         while time.monotonic() - t0 < timeout:
             executor.spin_once(timeout_sec=0.02)
             now = time.monotonic()
-            if not airborne:
-                if flight.x is not None and not isinstance(takeoff, Future) and takeoff.service_is_ready():
-                    takeoff = takeoff.call_async(Trigger.Request())
-                if isinstance(takeoff, Future) and takeoff.done():
+            if not airborne:              # the Tello: take off once its state is flowing
+                if takeoff is None and flight.x is not None and takeoff_client.service_is_ready():
+                    takeoff = takeoff_client.call_async(Trigger.Request())
+                if takeoff is not None and takeoff.done():
                     if not takeoff.result().success:
                         raise RuntimeError(f'takeoff failed: {takeoff.result().message}')
                     airborne = True
@@ -186,17 +188,19 @@ def fly(config_path, out_dir, install, timeout, domain_id, tello=False):
                 goal_msg.header.stamp = node.get_clock().now().to_msg()
                 goal_pub.publish(goal_msg)
                 last_goal = now
+                first_goal = first_goal or now
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 raise RuntimeError(f'{dead[0]} exited with code {procs[dead[0]].returncode}; '
                                    f'see {os.path.join(out_dir, dead[0] + ".log")}')
             if flight.x is not None and np.linalg.norm(flight.x[list(model.position_index)] - goal) <= tolerance:
-                reached, t_goal = True, now - t0
+                reached, t_goal = True, now - first_goal
                 break
             if flight.collided:
                 break
-        recorder.close()
     finally:
+        if recorder is not None:
+            recorder.close()
         rclpy.try_shutdown(context=ctx)
         codes = stop_nodes(procs)
         if emulator is not None:

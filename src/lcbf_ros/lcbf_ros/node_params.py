@@ -61,6 +61,8 @@ def spin_node(make_node, args=None, executor=None):
     """
     rclpy.init(args=args)
     node = None
+    # The executor first: rclpy turns SIGINT/SIGTERM into a wake-up of the executors that exist, so
+    # one that arrives while the node is being built would otherwise be lost.
     spinner = executor() if executor else rclpy.executors.SingleThreadedExecutor()
     try:
         try:

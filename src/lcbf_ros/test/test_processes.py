@@ -158,12 +158,15 @@ def test_nan_gives_invalid_input_and_the_node_keeps_running(small_config, domain
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signals_end_every_node_cleanly(small_config, domain_id, tmp_path, sig):
     procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path))
-    time.sleep(3.0)
-    for p in procs.values():
-        assert p.poll() is None
-        os.killpg(p.pid, sig)
-    for name, p in procs.items():
-        assert p.wait(10) == 0, f'{name} exited with {p.returncode}'
+    try:
+        time.sleep(3.0)
+        for p in procs.values():
+            assert p.poll() is None
+            os.killpg(p.pid, sig)
+        for name, p in procs.items():
+            assert p.wait(10) == 0, f'{name} exited with {p.returncode}'
+    finally:
+        stop_nodes(procs)               # nothing left running, whatever happened above
 
 
 def test_reveal_mode_publishes_cubes_as_the_robot_sees_them(small_config, domain_id, tmp_path):
