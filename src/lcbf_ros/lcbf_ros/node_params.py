@@ -71,7 +71,10 @@ def spin_node(make_node, args=None, executor=None):
             print(f'[ERROR] refusing to start: {e}', file=sys.stderr, flush=True)
             return 1
         spinner.add_node(node)
-        spinner.spin()
+        while rclpy.ok():
+            # A bounded wait: the main thread comes back to Python ten times a second, so a
+            # SIGINT/SIGTERM whose wake-up rclpy lost (seen, rarely) still ends the loop.
+            spinner.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
