@@ -80,7 +80,10 @@ class Flight:
 
     def __init__(self, model):
         from .conversions import msg_to_input, odom_to_state
+        from .safety_filter_node import STATE_FIELDS, STATUS_CODES
         self.model, self._odom, self._input = model, odom_to_state, msg_to_input
+        self.fields = STATE_FIELDS
+        self.status_names = {code: name for name, code in STATUS_CODES.items()}
         self.x = None
         self.u = model.u_eq.copy()
         self.u_nom = model.u_eq.copy()
@@ -98,14 +101,12 @@ class Flight:
         self.u_nom = self._input(self.model, msg)
 
     def on_state(self, msg):
-        from .safety_filter_node import STATE_FIELDS, STATUS_CODES
         if self.x is None:
             return
-        v = dict(zip(STATE_FIELDS, msg.position))
-        names = {code: name for name, code in STATUS_CODES.items()}
+        v = dict(zip(self.fields, msg.position))
         q = np.array([v['q_x'], v['q_y'], v['q_z']])[:self.model.k]
         self.rows.append((time.monotonic(), self.x.copy(), self.u.copy(), self.u_nom.copy(), v['h'],
-                          names[int(v['status_code'])], q, v['solve_time_ms']))
+                          self.status_names[int(v['status_code'])], q, v['solve_time_ms']))
 
     def on_collision(self, msg):
         self.collided = self.collided or msg.data

@@ -61,6 +61,7 @@ class SafetyFilterNode(Node):
         world = markers_to_world(self.model.k, msg)
         if self.filter is None:
             self.filter = make_filter({'safety_filter': self.params}, world)
+            self.level_set_axes = np.diag(np.linalg.inv(self.filter.M))      # for the level-set marker
             self.get_logger().info(f'map received: {len(world)} cubes')
         else:
             changed = self.filter.set_world(world)
@@ -127,7 +128,7 @@ class SafetyFilterNode(Node):
         D = self.filter.cache.at(self.filter.active) if self.filter.active is not None else 0.0
         if not D > 0:
             return
-        radii = np.sqrt(2 * D * np.diag(np.linalg.inv(self.filter.M)))
+        radii = np.sqrt(2 * D * self.level_set_axes)
         m = Marker()
         m.header.stamp, m.header.frame_id = self.get_clock().now().to_msg(), self.filter.world.frame_id
         m.ns, m.id, m.type, m.action = 'active_cbf', 0, Marker.SPHERE, Marker.ADD
