@@ -59,6 +59,10 @@ def suite(small_config, domain_id, tmp_path):
     assert all(code == 0 for name, code in codes.items() if name in procs), codes
 
 
+def cubes_in(map_msg):
+    return sum(len(m.points) for m in map_msg.markers if m.ns == 'obstacles')
+
+
 def status_of(msg):
     return int(dict(zip(STATE_FIELDS, msg.position))['status_code'])
 
@@ -96,8 +100,7 @@ def test_late_subscriber_still_gets_the_map(suite):
     maps = []
     probe.node.create_subscription(MarkerArray, '/map/obstacles', maps.append, LATCHED)
     assert probe.spin_until(lambda: maps, 5.0)
-    cubes = sum(len(m.points) for m in maps[0].markers if m.ns == 'obstacles')
-    assert cubes == 4
+    assert cubes_in(maps[0]) == 4
 
 
 @pytest.mark.parametrize('node, args, message', [
@@ -179,9 +182,6 @@ def test_reveal_mode_publishes_cubes_as_the_robot_sees_them(small_config, domain
         probe.node.create_subscription(MarkerArray, '/map/obstacles', maps.append, LATCHED)
         odom = probe.node.create_publisher(Odometry, '/odom', STREAM)
 
-        def cubes():
-            return sum(len(m.points) for m in maps[-1].markers if m.ns == 'obstacles') if maps else None
-
         def at(p, seconds):
             t0 = time.monotonic()
             while time.monotonic() - t0 < seconds:
@@ -189,13 +189,13 @@ def test_reveal_mode_publishes_cubes_as_the_robot_sees_them(small_config, domain
                 probe.spin_until(lambda: False, 0.02)
 
         at([1.0, 1.0, 1.0], 1.5)
-        assert cubes() == 0                       # nothing within 2 m yet
+        assert maps and cubes_in(maps[-1]) == 0   # nothing within 2 m yet
         at([5.0, 5.0, 2.5], 1.5)
-        assert cubes() == 2                       # (5, 5, 5) and (3, 7, 4) are 1.5 m away
+        assert cubes_in(maps[-1]) == 2            # (5, 5, 5) and (3, 7, 4) are 1.5 m away
         late = []
         probe.node.create_subscription(MarkerArray, '/map/obstacles', late.append, LATCHED)
         assert probe.spin_until(lambda: late, 3.0)
-        assert sum(len(m.points) for m in late[-1].markers if m.ns == 'obstacles') == 2
+        assert cubes_in(late[-1]) == 2
     finally:
         probe.close()
         stop_nodes(procs)
