@@ -119,7 +119,9 @@ def test_invalid_parameters_and_maps_refuse_to_start(node, args, message, domain
 
 
 def test_nan_gives_invalid_input_and_the_node_keeps_running(small_config, domain_id, tmp_path):
-    procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path), nodes=('map_server', 'safety_filter'))
+    # a generous state_timeout: this test is about NaN, not about the probe's own publishing jitter
+    procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path), nodes=('map_server', 'safety_filter'),
+                        extra_args={'safety_filter': ['-p', 'state_timeout:=0.5', '-p', 'nominal_timeout:=0.5']})
     probe = Probe(domain_id)
     try:
         model = models.get('uav10')
