@@ -1,18 +1,20 @@
 """Baseline for bench_nodes: the cheapest node that turns /odom into a stamped command.
 
 It republishes each /odom as a Vector3Stamped with the same stamp on /bench/relay, so the
-latency and CPU it costs are rclpy and DDS alone, measured in the same run as the filter.
+latency and CPU it costs are rclpy and DDS alone, measured in the same run as the filter
+(and spun by the same loop as every node of the suite).
 """
+import sys
+
 import rclpy
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 
+from lcbf_ros.node_params import spin_node
 from lcbf_ros.qos import STREAM
 
 
-def main():
-    rclpy.init()
+def relay_node():
     node = rclpy.create_node('bench_relay')
     pub = node.create_publisher(Vector3Stamped, '/bench/relay', STREAM)
 
@@ -22,14 +24,8 @@ def main():
         pub.publish(out)
 
     node.create_subscription(Odometry, '/odom', relay, STREAM)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    return node
 
 
 if __name__ == '__main__':
-    main()
+    sys.exit(spin_node(relay_node))

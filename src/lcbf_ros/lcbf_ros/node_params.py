@@ -1,13 +1,15 @@
 """Declare a node's parameters from lcbf_core.params (one declaration for nodes and lcbf-sim),
 and the main loop every node shares."""
 import os
+import signal
 import sys
+import threading
 
 import rclpy
 import rclpy.executors
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException
+from rclpy.signals import SignalHandlerOptions
 
 from lcbf_core.maps import MapError
 from lcbf_core.params import SECTIONS, ConfigError, check_value
@@ -53,16 +55,35 @@ def params_file_dir():
     return os.getcwd()
 
 
+def _stop_on_signals():
+    """SIGINT and SIGTERM set the returned event; a second one acts as if we had no handler.
+
+    rclpy's own handlers are not used: its helper thread triggers the executors' guard conditions
+    while the main thread may be destroying them, and a node was seen (rarely, on a loaded machine)
+    to hang for good in rclpy.shutdown() after SIGINT, deaf to further signals.  A Python handler
+    only runs between bytecodes of the main thread, so it cannot race with rclpy at all.
+    """
+    stop = threading.Event()
+
+    def handler(signum, frame):
+        stop.set()
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+    signal.signal(signal.SIGINT, handler)
+    signal.signal(signal.SIGTERM, handler)
+    return stop
+
+
 def spin_node(make_node, args=None, executor=None):
     """Initialise, build the node, spin until SIGINT or SIGTERM (exit 0); then the node's
     on_shutdown(), if it has one.  executor: a factory (default: single-threaded).
 
     A node given an invalid parameter or map refuses to start: the message names it, exit 1.
     """
-    rclpy.init(args=args)
+    stop = _stop_on_signals()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
-    # The executor first: rclpy turns SIGINT/SIGTERM into a wake-up of the executors that exist, so
-    # one that arrives while the node is being built would otherwise be lost.
     spinner = executor() if executor else rclpy.executors.SingleThreadedExecutor()
     try:
         try:
@@ -71,17 +92,9 @@ def spin_node(make_node, args=None, executor=None):
             print(f'[ERROR] refusing to start: {e}', file=sys.stderr, flush=True)
             return 1
         spinner.add_node(node)
-        while rclpy.ok():
-            # A bounded wait: the main thread comes back to Python ten times a second, so a
-            # SIGINT/SIGTERM whose wake-up rclpy lost (seen, rarely) still ends the loop.
+        while not stop.is_set():
+            # A bounded wait: the signal handler runs, and the flag is read, ten times a second.
             spinner.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM shut the context down under a running callback (a publish on the dead
-        # context, a destroyed handle): that is the clean stop it looks unlike
     finally:
         if node is not None:
             if hasattr(node, 'on_shutdown'):
