@@ -4,7 +4,8 @@ The four installed executables fly config/uav3d_sim.yaml toward its goal as sepa
 beside bench/relay_node.py, the cheapest possible /odom -> stamped-command node (the baseline
 in the same run).  A probe measures, for 20 s:
   - /odom -> /cmd/safe latency: receipt time minus the stamp of the state the command came from;
-  - the safety_filter timer's period jitter (p99 of |interval - 10 ms|, from its /diagnostics), in the
+  - the safety_filter timer's period jitter (p99 of |interval - 10 ms| over its last 1000 ticks, from
+    its /diagnostics; only reports whose 10 s window lies wholly after the warm-up count), in the
     suite and again with safety_filter and map_server alone (the idle machine of the target);
   - the CPU of safety_filter and of the relay, from /proc/<pid>/stat, in % of one core.
 Targets: latency p99 <= 5 ms, jitter p99 <= 1 ms on the idle machine, safety_filter CPU <= 30%.
@@ -27,6 +28,7 @@ from lcbf_ros.qos import STREAM
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOMAIN = 91
 WINDOW = 20.0
+JITTER_WINDOW = 10.0     # s: the node's 1000-tick window at 100 Hz
 
 
 def cpu_seconds(pid):
@@ -59,7 +61,7 @@ class Probe:
         for status in msg.status:
             values = {kv.key: kv.value for kv in status.values}
             if status.name == 'safety_filter' and 'timer_jitter_p99_ms' in values:
-                self.jitter.append(float(values['timer_jitter_p99_ms']))
+                self.jitter.append((time.monotonic(), float(values['timer_jitter_p99_ms'])))
 
     def spin(self, seconds, goal=None):
         t0 = time.monotonic()
@@ -72,6 +74,11 @@ class Probe:
         for v in self.lat.values():
             v.clear()
         self.jitter.clear()
+        self.cleared_at = time.monotonic()
+
+    def jitter_after_warmup(self):
+        """The node's rolling p99 jitter, from the reports whose window started after clear()."""
+        return [v for t, v in self.jitter if t - self.cleared_at >= JITTER_WINDOW + 0.5]
 
     def close(self):
         rclpy.try_shutdown(context=self.ctx)
@@ -92,8 +99,8 @@ def main():
     try:
         probe.spin(4.0)
         probe.clear()
-        probe.spin(12.0)
-        idle_jitter = list(probe.jitter)
+        probe.spin(JITTER_WINDOW + 6.0)
+        idle_jitter = probe.jitter_after_warmup()
     finally:
         probe.close()
         stop_nodes(procs)
@@ -110,7 +117,7 @@ def main():
         probe.spin(WINDOW)
         elapsed = time.monotonic() - t1
         cpu = {name: 100 * (cpu_seconds(procs[name].pid) - c) / elapsed for name, c in cpu0.items()}
-        lat, jitter = probe.lat, probe.jitter
+        lat, jitter = probe.lat, probe.jitter_after_warmup()
     finally:
         probe.close()
         stop_nodes(procs)
@@ -118,16 +125,17 @@ def main():
     f, r = np.array(lat['/cmd/safe']), np.array(lat['/bench/relay'])
     rate = len(f) / elapsed
     print(f'node suite over DDS, {elapsed:.0f} s window, /cmd/safe at {rate:.1f} Hz')
-    print('| measure                                  |    p50 |    p99 | baseline p50 | ratio |')
-    print('|------------------------------------------|--------|--------|--------------|-------|')
+    print('| measure                                  |    p50 |    p99 | baseline p50 | baseline p99 | p50 ratio |')
+    print('|------------------------------------------|--------|--------|--------------|--------------|-----------|')
     print(f'| /odom -> /cmd/safe latency (ms)          | {np.percentile(f, 50):6.2f} | {np.percentile(f, 99):6.2f} | '
-          f'{np.percentile(r, 50):12.2f} | {np.percentile(f, 50) / np.percentile(r, 50):5.2f} |')
+          f'{np.percentile(r, 50):12.2f} | {np.percentile(r, 99):12.2f} | '
+          f'{np.percentile(f, 50) / np.percentile(r, 50):9.2f} |')
     print(f'| timer jitter, filter alone (ms)          |      - | {np.median(idle_jitter):6.3f} | '
-          f'{"-":>12} | {"-":>5} |')
+          f'{"-":>12} | {"-":>12} | {"-":>9} |')
     print(f'| timer jitter, in the full suite (ms)     |      - | {np.median(jitter):6.3f} | '
-          f'{"-":>12} | {"-":>5} |')
+          f'{"-":>12} | {"-":>12} | {"-":>9} |')
     print(f'| CPU, % of one core (filter vs relay)     | {cpu["safety_filter"]:6.1f} |      - | '
-          f'{cpu["relay"]:12.1f} | {cpu["safety_filter"] / max(cpu["relay"], 0.1):5.2f} |')
+          f'{cpu["relay"]:12.1f} | {"-":>12} | {cpu["safety_filter"] / max(cpu["relay"], 0.1):9.2f} |')
     print('(baseline: bench/relay_node.py, the cheapest /odom -> stamped command node, in the same run; '
           'jitter: the median of the node\'s rolling p99)')
     checks = [(f'latency p99 <= 5 ms (got {np.percentile(f, 99):.2f})', np.percentile(f, 99) <= 5.0),
