@@ -1,0 +1,80 @@
+"""spin_node, the main loop of every node, against real signals in a subprocess."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+NODE = '''
+import sys, time
+import rclpy.node
+from lcbf_ros.node_params import spin_node
+
+build_s, shutdown_s = float(sys.argv[1]), float(sys.argv[2])
+
+class Node(rclpy.node.Node):
+    def __init__(self):
+        print('building', flush=True)
+        time.sleep(build_s)
+        super().__init__('spin_node_probe')
+        print('spinning', flush=True)
+
+    def on_shutdown(self):
+        print('on_shutdown', flush=True)
+        time.sleep(shutdown_s)
+
+sys.exit(spin_node(Node))
+'''
+
+
+def start(domain_id, build_s, shutdown_s):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), ROS_DOMAIN_ID=str(domain_id))
+    return subprocess.Popen([sys.executable, '-c', NODE, str(build_s), str(shutdown_s)], env=env,
+                            stdout=subprocess.PIPE, text=True)
+
+
+def wait_for_line(proc, line, timeout=20.0):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if proc.stdout.readline().strip() == line:
+            return
+    raise AssertionError(f'{line!r} never printed')
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_ends_the_loop_and_runs_on_shutdown(domain_id, sig):
+    proc = start(domain_id, 0.0, 0.0)
+    try:
+        wait_for_line(proc, 'spinning')
+        time.sleep(0.5)
+        proc.send_signal(sig)
+        wait_for_line(proc, 'on_shutdown', timeout=2.0)
+        assert proc.wait(5) == 0
+    finally:
+        proc.kill()
+
+
+def test_a_signal_while_the_node_is_built_is_not_lost(domain_id):
+    proc = start(domain_id, 1.0, 0.0)
+    try:
+        wait_for_line(proc, 'building')
+        proc.send_signal(signal.SIGTERM)
+        wait_for_line(proc, 'spinning')
+        wait_for_line(proc, 'on_shutdown', timeout=2.0)
+        assert proc.wait(5) == 0
+    finally:
+        proc.kill()
+
+
+def test_a_second_signal_forces_the_exit_of_a_stuck_shutdown(domain_id):
+    proc = start(domain_id, 0.0, 60.0)
+    try:
+        wait_for_line(proc, 'spinning')
+        proc.send_signal(signal.SIGINT)
+        wait_for_line(proc, 'on_shutdown', timeout=2.0)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(5) != 0
+    finally:
+        proc.kill()
