@@ -15,6 +15,7 @@ planner:
     plan_clearance: 0.15
     replan_distance: 0.4
     goal_tolerance: 0.2
+    approach_radius: 0.5
     seed: 0
 safety_filter:
   ros__parameters:

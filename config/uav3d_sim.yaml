@@ -12,6 +12,7 @@ planner:
     plan_clearance: 0.5
     replan_distance: 1.0
     goal_tolerance: 0.5
+    approach_radius: 2.0
     seed: 0
 safety_filter:
   ros__parameters:

@@ -59,4 +59,5 @@ def make_planner(config, world, seed=None):
     p = config['planner']
     return NominalPlanner(model_from(p), world, grid_cell=p['grid_cell'], robot_radius=p['robot_radius'],
                           plan_clearance=p['plan_clearance'], replan_distance=p['replan_distance'],
-                          goal_tolerance=p['goal_tolerance'], seed=p['seed'] if seed is None else seed)
+                          goal_tolerance=p['goal_tolerance'], approach_radius=p['approach_radius'],
+                          seed=p['seed'] if seed is None else seed)

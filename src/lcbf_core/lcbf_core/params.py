@@ -51,7 +51,9 @@ SECTIONS = {
         Param('plan_clearance', 0.5, 'extra inflation of obstacles for A* beyond the robot radius (m)',
               0.0, 10.0),
         Param('replan_distance', 1.0, 'replan when farther than this from the route (m)', 0.01, 100.0),
-        Param('goal_tolerance', 0.5, 'within this distance of the goal, hold it with LQR (m)', 0.01, 100.0),
+        Param('goal_tolerance', 0.5, 'within this distance the goal is reached (m)', 0.01, 100.0),
+        Param('approach_radius', 2.0, 'within this distance of the goal, the LQR hold at the goal instead of '
+              'the bang-bang nominal, which never brakes (m; 0: off)', 0.0, 100.0),
         Param('seed', 0, 'seed of the random delta of the nominal (25)', 0, 2**31 - 1),
         Param('command_period', 0.01, 'period of /cmd/nominal (s)', 0.001, 1.0),
     ),

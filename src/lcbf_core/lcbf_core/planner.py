@@ -2,7 +2,10 @@
 
 The nominal is deliberately crude, as in the paper: it points the robot along
 the next A* move at full input and leaves safety and convergence to the filter.
-Within `goal_tolerance` of the goal it switches to the LQR hold at the goal.
+It never brakes, so near the goal it orbits it (once for 66 s in a demo run)
+instead of settling: within `approach_radius` of the goal (our addition; 0
+turns it off) it switches to the LQR hold at the goal, which brakes and
+converges, and within `goal_tolerance` the goal counts as reached.
 """
 import heapq
 import math
@@ -124,7 +127,7 @@ def bang_bang(model, axis, sign, rng):
 @dataclass
 class NominalCommand:
     u: np.ndarray
-    status: str          # 'following', 'at_goal', 'no_route', 'no_goal'
+    status: str          # 'following', 'approach', 'at_goal', 'no_route', 'no_goal'
     replanned: bool
 
 
@@ -134,18 +137,19 @@ class NominalPlanner:
     grid_cell (m); plan_clearance (m): extra inflation beyond the robot radius, so that
     routes avoid gaps too narrow for the filter to let the robot through at speed;
     replan_distance: leave the route by more than this (m) and
-    it replans; goal_tolerance (m): within it, the LQR hold at the goal; seed:
-    the generator of the random delta in (25).
+    it replans; approach_radius (m): within it, the LQR hold at the goal (status 'approach',
+    and 'at_goal' within goal_tolerance); seed: the generator of the random delta in (25).
     """
 
     RETRY_CALLS = 100      # after a failed search, calls before the next one (1 s at 100 Hz)
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
-                 goal_tolerance=0.5, seed=0):
+                 goal_tolerance=0.5, approach_radius=2.0, seed=0):
         self.model = model
         self.grid_cell, self.robot_radius = float(grid_cell), float(robot_radius)
         self.plan_clearance = float(plan_clearance)
         self.replan_distance, self.goal_tolerance = float(replan_distance), float(goal_tolerance)
+        self.approach_radius = float(approach_radius)
         self.rng = np.random.default_rng(seed)
         self.K = clf.lqr_gain(model, clf.lqr(model))       # the hold: LQR with Q = I, R = I
         self.goal = None
@@ -181,8 +185,10 @@ class NominalPlanner:
         p = x[list(self.model.position_index)]
         if self.goal is None:
             return NominalCommand(self.hold(x, p), 'no_goal', False)
-        if np.linalg.norm(p - self.goal) <= self.goal_tolerance:
-            return NominalCommand(self.hold(x, self.goal), 'at_goal', False)
+        to_goal = np.linalg.norm(p - self.goal)
+        if to_goal <= max(self.goal_tolerance, self.approach_radius):
+            status = 'at_goal' if to_goal <= self.goal_tolerance else 'approach'
+            return NominalCommand(self.hold(x, self.goal), status, False)
         replanned = False
         if self.route is None or np.min(np.linalg.norm(self.route_points - p, axis=1)) > self.replan_distance:
             if self._retry_in > 0:               # a search just failed: do not repeat it every call

@@ -119,6 +119,47 @@ def test_at_goal_holds_with_lqr():
     assert cmd.u[0] < 0      # pitches back toward the goal
 
 
+def test_within_the_approach_radius_the_lqr_brakes_instead_of_the_bang_bang():
+    uav = models.get('uav10')
+    world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [10, 10, 10]))
+    planner = NominalPlanner(uav, world, approach_radius=2.0)
+    planner.set_goal([5, 5, 5])
+    x = uav.equilibrium([6.5, 5, 5])
+    x[1] = -1.0                       # flying at 1 m/s toward the goal, 1.5 m short of it
+    cmd = planner.command(x)
+    assert cmd.status == 'approach'
+    np.testing.assert_allclose(cmd.u, planner.hold(x, planner.goal))
+    assert planner.command(uav.equilibrium([7.5, 5, 5])).status == 'following'
+    planner.approach_radius = 0.0
+    assert planner.command(x).status == 'following'
+
+
+def test_the_approach_settles_at_the_goal_where_the_bang_bang_orbits():
+    """Planner and plant alone (no filter, empty world), from 3 m away at rest: the robot must end
+    inside goal_tolerance and nearly at rest, which the bang-bang alone (it never brakes) does not.
+    (Without the filter nothing caps the speed: from farther away the bang-bang arrives too fast for
+    the input box to stop it within the radius; in closed loop the filter keeps it near 1.5 m/s.)"""
+    from lcbf_core.sim import rk4_step
+    uav = models.get('uav10')
+    world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [20, 20, 20]))
+
+    def fly(approach_radius):
+        planner = NominalPlanner(uav, world, approach_radius=approach_radius, seed=3)
+        planner.set_goal([10, 10, 10])
+        x = uav.equilibrium([7, 10, 10])
+        for _ in range(3000):                 # 30 s at the 10 ms switch period, 1 ms RK4
+            u = planner.command(x).u
+            for _ in range(10):
+                x = rk4_step(uav, x, u, 0.001)
+        pos, vel = x[list(uav.position_index)], x[[i + 1 for i in uav.position_index]]
+        return np.linalg.norm(pos - planner.goal), np.linalg.norm(vel)
+
+    distance, speed = fly(2.0)
+    assert distance <= 0.5 and speed <= 0.1, (distance, speed)
+    distance, speed = fly(0.0)
+    assert distance > 0.5 or speed > 0.1, (distance, speed)
+
+
 def test_planning_a_30m_map_is_fast_enough():
     """Generous sanity bound only; the 100 ms p95 target lives in make bench."""
     import time
