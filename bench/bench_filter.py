@@ -8,6 +8,7 @@ nominals are then replayed, on one core, through
   - the filter in a 300 x 300 x 30 m world of the same cubes tiled 10 x 10
     (100x the cubes at the same density, the trajectory in a middle tile),
   - the straightforward Algorithm 1 (lcbf_core.reference), every 10th step.
+The two filters step in turn along the same states, so noise hits both alike.
 All figures come from the same run; the targets are ratios and absolute bounds.
 """
 import argparse
@@ -52,14 +53,18 @@ def record_trajectory(model, P, world, steps):
     return np.array(xs), np.array(us)
 
 
-def time_filter(filt, xs, us, offset):
-    times = np.empty(len(xs))
+def time_filters(cases, xs, us):
+    """Step times (ms) of each (filter, position offset) case along the same states, interleaved
+    step by step, in alternating order, so that the machine's noise hits every case alike."""
+    times = np.empty((len(cases), len(xs)))
     for i, (x, u) in enumerate(zip(xs, us)):
-        x = x.copy()
-        x[list(filt.model.position_index)] += offset
-        t0 = time.perf_counter()
-        filt.step(i * 0.01, x, u)
-        times[i] = time.perf_counter() - t0
+        for c in (range(len(cases)) if i % 2 == 0 else reversed(range(len(cases)))):
+            filt, offset = cases[c]
+            xc = x.copy()
+            xc[list(filt.model.position_index)] += offset
+            t0 = time.perf_counter()
+            filt.step(i * 0.01, xc, u)
+            times[c, i] = time.perf_counter() - t0
     return times * 1e3
 
 
@@ -97,8 +102,8 @@ def main():
     xs, us = record_trajectory(model, P, small, args.steps)
     clearance = small.distance(xs[:, list(model.position_index)]) - TABLE_I_B['robot_radius']
     gc.collect()
-    t_small = time_filter(LyapunovCBFFilter(model, P, small, **TABLE_I_B), xs, us, np.zeros(3))
-    t_large = time_filter(LyapunovCBFFilter(model, P, large, **TABLE_I_B), xs, us, offset)
+    t_small, t_large = time_filters([(LyapunovCBFFilter(model, P, small, **TABLE_I_B), np.zeros(3)),
+                                     (LyapunovCBFFilter(model, P, large, **TABLE_I_B), offset)], xs, us)
     t_ref = time_reference(ReferenceFilter(model, P, small, **{k: TABLE_I_B[k] for k in
                                                                ('b', 'dq', 'robot_radius', 'gamma', 'eps')}),
                            xs, us, every=10)
