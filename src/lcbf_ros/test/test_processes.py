@@ -44,6 +44,12 @@ class Probe:
                 return True
         return False
 
+    def wait_for_nodes(self, names, timeout=30.0):
+        """Until every node named is on the graph: its process is past start-up (imports, rclpy.init),
+        which a loaded machine can stretch to seconds."""
+        assert self.spin_until(lambda: set(names) <= set(self.node.get_node_names()), timeout), \
+            f'not up after {timeout} s: {set(names) - set(self.node.get_node_names())}'
+
     def close(self):
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.ctx)
@@ -53,6 +59,7 @@ class Probe:
 def suite(small_config, domain_id, tmp_path):
     procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path))
     probe = Probe(domain_id)
+    probe.wait_for_nodes(procs)
     yield procs, probe
     probe.close()
     codes = stop_nodes(procs)
@@ -124,6 +131,7 @@ def test_nan_gives_invalid_input_and_the_node_keeps_running(small_config, domain
                         extra_args={'safety_filter': ['-p', 'state_timeout:=0.5', '-p', 'nominal_timeout:=0.5']})
     probe = Probe(domain_id)
     try:
+        probe.wait_for_nodes(procs)
         model = models.get('uav10')
         states = []
         probe.node.create_subscription(JointState, '/safety_filter/state', lambda m: states.append(status_of(m)),
@@ -132,15 +140,15 @@ def test_nan_gives_invalid_input_and_the_node_keeps_running(small_config, domain
         nominal_pub = probe.node.create_publisher(Vector3Stamped, '/cmd/nominal', STREAM)
         x = model.equilibrium([1.5, 1.5, 1.5])
 
-        def feed(state, nominal, seconds):
+        def feed(state, nominal, seconds, until=lambda: False):
             t0 = time.monotonic()
-            while time.monotonic() - t0 < seconds:
+            while time.monotonic() - t0 < seconds and not until():
                 stamp = probe.node.get_clock().now().to_msg()
                 odom_pub.publish(state_to_odom(model, state, stamp))
                 nominal_pub.publish(input_to_msg(nominal, stamp))
                 probe.spin_until(lambda: False, 0.01)
 
-        feed(x, model.u_eq, 4.0)
+        feed(x, model.u_eq, 20.0, until=lambda: states and states[-1] == STATUS_CODES['ok'])
         assert states and states[-1] == STATUS_CODES['ok']
         bad = x.copy()
         bad[1] = np.nan
@@ -163,14 +171,17 @@ def test_nan_gives_invalid_input_and_the_node_keeps_running(small_config, domain
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signals_end_every_node_cleanly(small_config, domain_id, tmp_path, sig):
     procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path))
+    probe = Probe(domain_id)
     try:
-        time.sleep(3.0)
+        probe.wait_for_nodes(procs)     # a signal during the imports would meet Python's default handler
+        time.sleep(1.0)
         for p in procs.values():
             assert p.poll() is None
             os.killpg(p.pid, sig)
         for name, p in procs.items():
             assert p.wait(10) == 0, f'{name} exited with {p.returncode}'
     finally:
+        probe.close()
         stop_nodes(procs)               # nothing left running, whatever happened above
 
 
@@ -190,8 +201,10 @@ def test_reveal_mode_publishes_cubes_as_the_robot_sees_them(small_config, domain
                 odom.publish(state_to_odom(model, model.equilibrium(p), probe.node.get_clock().now().to_msg()))
                 probe.spin_until(lambda: False, 0.02)
 
+        probe.wait_for_nodes(procs)
+        assert probe.spin_until(lambda: maps, 10.0)
         at([1.0, 1.0, 1.0], 1.5)
-        assert maps and cubes_in(maps[-1]) == 0   # nothing within 2 m yet
+        assert cubes_in(maps[-1]) == 0            # nothing within 2 m yet
         at([5.0, 5.0, 2.5], 1.5)
         assert cubes_in(maps[-1]) == 2            # (5, 5, 5) and (3, 7, 4) are 1.5 m away
         late = []
@@ -212,6 +225,8 @@ def test_sim_plant_reset_service(small_config, domain_id, tmp_path):
         odom = []
         probe.node.create_subscription(Odometry, '/odom', odom.append, STREAM)
         cmd = probe.node.create_publisher(Vector3Stamped, '/cmd/safe', STREAM)
+        probe.wait_for_nodes(procs)
+        assert probe.spin_until(lambda: odom, 10.0)
         t0 = time.monotonic()
         while time.monotonic() - t0 < 2.0:
             cmd.publish(input_to_msg([np.deg2rad(10), 0.0, model.u_eq[2]], probe.node.get_clock().now().to_msg()))

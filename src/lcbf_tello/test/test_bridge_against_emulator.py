@@ -18,12 +18,13 @@ from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
 
 from lcbf_ros.conversions import input_to_msg
-from lcbf_ros.demo import node_environment
+from lcbf_ros.demo import node_environment, stop_nodes
 from lcbf_ros.qos import STREAM
 from lcbf_tello.testhost import EmulatedTello
 
 ROOT = os.path.join(os.path.dirname(__file__), '..', '..', '..')
 INSTALL = os.path.join(ROOT, 'install')
+STARTUP = 20.0          # s: the bridge up and connected (seconds on a loaded machine)
 pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which('ip') is None
                                 or not os.path.exists(os.path.join(INSTALL, 'lcbf_tello')),
                                 reason='needs root, iproute2 and `make build`')
@@ -74,9 +75,7 @@ class Rig:
     def close(self):
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.ctx)
-        if self.bridge.poll() is None:
-            os.killpg(self.bridge.pid, signal.SIGKILL)
-            self.bridge.wait()
+        stop_nodes({'tello_bridge': self.bridge})     # SIGINT, so no stale DDS shared memory is left
         self.tello.remove()
         self.log.close()
 
@@ -96,7 +95,7 @@ def rig_factory(tmp_path, domain_id):
 
 def test_connect_takeoff_rc_stream_and_hover_on_command_loss(rig_factory):
     rig = rig_factory(bridge_args=('-p', 'keepalive_period:=1.0'))
-    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5 and rig.battery), 'no /odom or battery from the bridge'
+    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5 and rig.battery), 'no /odom or battery from the bridge'
     assert rig.tello.received()[0][1] == 'command'
     assert rig.call('takeoff').success
     # 0.5 east (+x): at yaw 0 that is forward, rc b = 50
@@ -134,7 +133,7 @@ def test_external_pose_source(rig_factory):
     def fed():
         pub.publish(pose)
         return rig.odom and abs(rig.odom[-1].pose.pose.position.x - 1.25) < 1e-9
-    assert rig.spin(5.0, until=fed)
+    assert rig.spin(STARTUP, until=fed)
     p = rig.odom[-1].pose.pose.position
     assert (p.x, p.y, p.z) == (1.25, 2.5, 0.75)
 
@@ -142,7 +141,7 @@ def test_external_pose_source(rig_factory):
 def test_mission_pad_pose_source(rig_factory):
     rig = rig_factory('--pad', '4', '--start', '1.0', '2.0', '0.0',
                       bridge_args=('-p', 'pose_source:=mission_pad', '-p', 'origin:=[1.0, 2.0, 0.0]'))
-    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
     assert rig.call('takeoff').success
     rig.spin(2.0, command=np.array([0.0, 0.5, 0.0]))           # north
     p = rig.odom[-1].pose.pose.position
@@ -151,7 +150,7 @@ def test_mission_pad_pose_source(rig_factory):
 
 def test_link_loss_is_reported(rig_factory):
     rig = rig_factory()
-    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
     rig.tello.kill_emulator()
     killed = time.time()
     assert rig.spin(3.0, until=lambda: any(t > killed and lvl == DiagnosticStatus.ERROR and 'link lost' in msg
@@ -163,14 +162,14 @@ def test_link_loss_is_reported(rig_factory):
 
 def test_lands_on_low_battery(rig_factory):
     rig = rig_factory('--battery', '14')
-    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
     assert rig.call('takeoff').success
     assert rig.spin(4.0, until=lambda: any(text == 'land' for _, text in rig.tello.received()))
 
 
 def test_lands_on_shutdown_and_exits_0(rig_factory):
     rig = rig_factory()
-    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
     assert rig.call('takeoff').success
     rig.spin(0.5, command=np.zeros(3))
     os.killpg(rig.bridge.pid, signal.SIGTERM)
@@ -180,7 +179,7 @@ def test_lands_on_shutdown_and_exits_0(rig_factory):
 
 def test_lost_replies_are_retried_a_bounded_number_of_times(rig_factory):
     rig = rig_factory('--drop-replies', 'takeoff', bridge_args=('-p', 'command_retries:=2'))
-    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
     t0 = time.monotonic()
     result = rig.call('takeoff', timeout=15.0)
     elapsed = time.monotonic() - t0
@@ -193,7 +192,7 @@ def test_lost_replies_are_retried_a_bounded_number_of_times(rig_factory):
 def test_notices_a_landing_the_drone_made_itself(rig_factory):
     """The emulated Tello auto-lands below 10% battery; the bridge (told never to land on battery) stops rc."""
     rig = rig_factory('--battery', '11', '--drain', '30', bridge_args=('-p', 'battery_land_threshold:=0'))
-    assert rig.spin(5.0, until=lambda: len(rig.odom) > 5)
+    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
     assert rig.call('takeoff').success
     rig.spin(8.0)
     t_end = time.time()
