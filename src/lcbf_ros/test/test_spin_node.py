@@ -1,4 +1,5 @@
 """spin_node, the main loop of every node, against real signals in a subprocess."""
+import contextlib
 import os
 import signal
 import subprocess
@@ -29,10 +30,17 @@ sys.exit(spin_node(Node))
 '''
 
 
-def start(domain_id, build_s, shutdown_s):
+@contextlib.contextmanager
+def node_process(domain_id, build_s, shutdown_s):
+    """The probe node in a subprocess: it sleeps build_s in its constructor, shutdown_s in on_shutdown."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), ROS_DOMAIN_ID=str(domain_id))
-    return subprocess.Popen([sys.executable, '-c', NODE, str(build_s), str(shutdown_s)], env=env,
+    proc = subprocess.Popen([sys.executable, '-c', NODE, str(build_s), str(shutdown_s)], env=env,
                             stdout=subprocess.PIPE, text=True)
+    try:
+        yield proc
+    finally:
+        proc.kill()
+        proc.wait()
 
 
 def wait_for_line(proc, line, timeout=20.0):
@@ -45,36 +53,27 @@ def wait_for_line(proc, line, timeout=20.0):
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_ends_the_loop_and_runs_on_shutdown(domain_id, sig):
-    proc = start(domain_id, 0.0, 0.0)
-    try:
+    with node_process(domain_id, 0.0, 0.0) as proc:
         wait_for_line(proc, 'spinning')
         time.sleep(0.5)
         proc.send_signal(sig)
         wait_for_line(proc, 'on_shutdown', timeout=2.0)
         assert proc.wait(5) == 0
-    finally:
-        proc.kill()
 
 
 def test_a_signal_while_the_node_is_built_is_not_lost(domain_id):
-    proc = start(domain_id, 1.0, 0.0)
-    try:
+    with node_process(domain_id, 1.0, 0.0) as proc:
         wait_for_line(proc, 'building')
         proc.send_signal(signal.SIGTERM)
         wait_for_line(proc, 'spinning')
         wait_for_line(proc, 'on_shutdown', timeout=2.0)
         assert proc.wait(5) == 0
-    finally:
-        proc.kill()
 
 
 def test_a_second_signal_forces_the_exit_of_a_stuck_shutdown(domain_id):
-    proc = start(domain_id, 0.0, 60.0)
-    try:
+    with node_process(domain_id, 0.0, 60.0) as proc:
         wait_for_line(proc, 'spinning')
         proc.send_signal(signal.SIGINT)
         wait_for_line(proc, 'on_shutdown', timeout=2.0)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(5) != 0
-    finally:
-        proc.kill()
