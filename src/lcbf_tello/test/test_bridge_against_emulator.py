@@ -61,6 +61,10 @@ class Rig:
             self.executor.spin_once(timeout_sec=0.01)
         return until()
 
+    def wait_for_state(self):
+        """True once the bridge is up, connected and has published a few /odom."""
+        return self.spin(STARTUP, until=lambda: len(self.odom) > 5)
+
     def call(self, service, timeout=10.0):
         client = self.node.create_client(Trigger, f'/tello_bridge/{service}')
         assert client.wait_for_service(timeout_sec=10.0)
@@ -141,7 +145,7 @@ def test_external_pose_source(rig_factory):
 def test_mission_pad_pose_source(rig_factory):
     rig = rig_factory('--pad', '4', '--start', '1.0', '2.0', '0.0',
                       bridge_args=('-p', 'pose_source:=mission_pad', '-p', 'origin:=[1.0, 2.0, 0.0]'))
-    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
+    assert rig.wait_for_state()
     assert rig.call('takeoff').success
     rig.spin(2.0, command=np.array([0.0, 0.5, 0.0]))           # north
     p = rig.odom[-1].pose.pose.position
@@ -150,7 +154,7 @@ def test_mission_pad_pose_source(rig_factory):
 
 def test_link_loss_is_reported(rig_factory):
     rig = rig_factory()
-    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
+    assert rig.wait_for_state()
     rig.tello.kill_emulator()
     killed = time.time()
     assert rig.spin(3.0, until=lambda: any(t > killed and lvl == DiagnosticStatus.ERROR and 'link lost' in msg
@@ -162,14 +166,14 @@ def test_link_loss_is_reported(rig_factory):
 
 def test_lands_on_low_battery(rig_factory):
     rig = rig_factory('--battery', '14')
-    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
+    assert rig.wait_for_state()
     assert rig.call('takeoff').success
     assert rig.spin(4.0, until=lambda: any(text == 'land' for _, text in rig.tello.received()))
 
 
 def test_lands_on_shutdown_and_exits_0(rig_factory):
     rig = rig_factory()
-    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
+    assert rig.wait_for_state()
     assert rig.call('takeoff').success
     rig.spin(0.5, command=np.zeros(3))
     os.killpg(rig.bridge.pid, signal.SIGTERM)
@@ -179,7 +183,7 @@ def test_lands_on_shutdown_and_exits_0(rig_factory):
 
 def test_lost_replies_are_retried_a_bounded_number_of_times(rig_factory):
     rig = rig_factory('--drop-replies', 'takeoff', bridge_args=('-p', 'command_retries:=2'))
-    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
+    assert rig.wait_for_state()
     t0 = time.monotonic()
     result = rig.call('takeoff', timeout=15.0)
     elapsed = time.monotonic() - t0
@@ -192,7 +196,7 @@ def test_lost_replies_are_retried_a_bounded_number_of_times(rig_factory):
 def test_notices_a_landing_the_drone_made_itself(rig_factory):
     """The emulated Tello auto-lands below 10% battery; the bridge (told never to land on battery) stops rc."""
     rig = rig_factory('--battery', '11', '--drain', '30', bridge_args=('-p', 'battery_land_threshold:=0'))
-    assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5)
+    assert rig.wait_for_state()
     assert rig.call('takeoff').success
     rig.spin(8.0)
     t_end = time.time()
