@@ -1,6 +1,12 @@
+import glob
+import os
+
 from setuptools import find_packages, setup
 
 package_name = 'lcbf_ros'
+# The workspace's config/ is the source of the parameter files and maps; they install into
+# share/lcbf_ros/config/, where `ros2 pkg prefix --share lcbf_ros` finds them.
+CONFIG = os.path.join('..', '..', 'config')
 
 setup(
     name=package_name,
@@ -9,6 +15,8 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', sorted(glob.glob(os.path.join(CONFIG, '*.yaml')))),
+        ('share/' + package_name + '/config/maps', sorted(glob.glob(os.path.join(CONFIG, 'maps', '*.yaml')))),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

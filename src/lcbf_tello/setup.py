@@ -20,5 +20,6 @@ setup(
     entry_points={'console_scripts': [
         'tello_bridge = lcbf_tello.bridge:main',
         'tello_emulator = lcbf_tello.emulator:main',
+        'demo = lcbf_tello.demo:main',
     ]},
 )

@@ -17,6 +17,8 @@ class Model:
     """A control-affine model with translational symmetry, eqs. (1)-(2).
 
     position_index: the k state indices of the position; T selects them.
+    velocity_commands: the inputs are ENU velocity set-points in m/s, so the ROS nodes speak
+    geometry_msgs/Twist (cmd_vel) for it instead of the model's input vector.
     """
 
     name: str
@@ -29,6 +31,7 @@ class Model:
     u_max: np.ndarray
     u_eq: np.ndarray
     params: dict = field(default_factory=dict)
+    velocity_commands: bool = False
 
     @property
     def n(self) -> int:
@@ -131,17 +134,9 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
     )
 
 
-def tello_translational(gain_xy=1.0, gain_z=0.8, tau_xy=0.5, tau_z=0.3, stick_max=1.0) -> Model:
-    """Translational model of the Tello / Robomaster TT under its own autopilot (Table I(c)).
-
-    The paper says only "simplified nonlinear dynamic model of the translational subsystem".
-    The Tello's autopilot tracks rc sticks as velocity set-points, so each ENU axis is
-    p' = v, v' = (gain u - v) / tau: x = [px, vx, py, vy, pz, vz] (m, m/s), u = stick
-    fractions [ux, uy, uz] in [-stick_max, stick_max] along east, north, up; hover u = 0.
-    gain (m/s at full stick) and tau (s) are to be fitted to the drone (scripts/fit_tello.py).
-    """
-    gains = np.array([gain_xy, gain_xy, gain_z])
-    taus = np.array([tau_xy, tau_xy, tau_z])
+def _velocity_tracking(name, gains, taus, u_max, params, velocity_commands=False) -> Model:
+    """Per ENU axis p' = v, v' = (gain u - v) / tau: x = [px, vx, py, vy, pz, vz], u in [-u_max, u_max]."""
+    gains, taus = np.asarray(gains, float), np.asarray(taus, float)
 
     def f(x):
         v = x[[1, 3, 5]]
@@ -157,22 +152,52 @@ def tello_translational(gain_xy=1.0, gain_z=0.8, tau_xy=0.5, tau_z=0.3, stick_ma
         return g_matrix
 
     return Model(
-        name='tello_translational',
+        name=name,
         state_names=('px', 'vx', 'py', 'vy', 'pz', 'vz'),
         input_names=('ux', 'uy', 'uz'),
         position_index=(0, 2, 4),
         f=f, g=g,
-        u_min=np.full(3, -float(stick_max)), u_max=np.full(3, float(stick_max)),
+        u_min=-np.asarray(u_max, float), u_max=np.asarray(u_max, float),
         u_eq=np.zeros(3),
-        params={'gain_xy': gain_xy, 'gain_z': gain_z, 'tau_xy': tau_xy, 'tau_z': tau_z, 'stick_max': stick_max},
+        params=params,
+        velocity_commands=velocity_commands,
     )
 
 
-_REGISTRY = {'planar_two_rotor': planar_two_rotor, 'uav10': uav10, 'tello_translational': tello_translational}
+def velocity_setpoint(tau_xy=0.3, tau_z=0.3, speed_max_xy=2.0, speed_max_z=1.0) -> Model:
+    """A robot under a velocity controller of its own (a PX4 or ArduPilot offboard mode, a ground robot's
+    base, a Nav2 stack): per ENU axis p' = v, v' = (u - v) / tau, u the velocity set-point in m/s.
+
+    x = [px, vx, py, vy, pz, vz] (m, m/s); u = [ux, uy, uz] (m/s) with |ux|, |uy| <= speed_max_xy and
+    |uz| <= speed_max_z; hover u = 0.  Its commands are geometry_msgs/Twist(Stamped) (cmd_vel).
+    """
+    return _velocity_tracking('velocity_setpoint', np.ones(3), [tau_xy, tau_xy, tau_z],
+                              [speed_max_xy, speed_max_xy, speed_max_z],
+                              {'tau_xy': tau_xy, 'tau_z': tau_z, 'speed_max_xy': speed_max_xy,
+                               'speed_max_z': speed_max_z}, velocity_commands=True)
+
+
+def tello_translational(gain_xy=1.0, gain_z=0.8, tau_xy=0.5, tau_z=0.3, stick_max=1.0) -> Model:
+    """Translational model of the Tello / Robomaster TT under its own autopilot (Table I(c)).
+
+    The paper says only "simplified nonlinear dynamic model of the translational subsystem".
+    The Tello's autopilot tracks rc sticks as velocity set-points, so this is velocity_setpoint with a
+    stick gain: each ENU axis p' = v, v' = (gain u - v) / tau: x = [px, vx, py, vy, pz, vz] (m, m/s),
+    u = stick fractions [ux, uy, uz] in [-stick_max, stick_max] along east, north, up; hover u = 0.
+    gain (m/s at full stick) and tau (s) are to be fitted to the drone (scripts/fit_tello.py).
+    """
+    return _velocity_tracking('tello_translational', [gain_xy, gain_xy, gain_z], [tau_xy, tau_xy, tau_z],
+                              np.full(3, float(stick_max)),
+                              {'gain_xy': gain_xy, 'gain_z': gain_z, 'tau_xy': tau_xy, 'tau_z': tau_z,
+                               'stick_max': stick_max})
+
+
+_REGISTRY = {'planar_two_rotor': planar_two_rotor, 'uav10': uav10, 'tello_translational': tello_translational,
+             'velocity_setpoint': velocity_setpoint}
 
 
 def get(name: str, **params) -> Model:
-    """The model called `name` ('planar_two_rotor', 'uav10'), constants overridable by keyword."""
+    """The model called `name` (one of names()), constants overridable by keyword."""
     try:
         factory = _REGISTRY[name]
     except KeyError:

@@ -25,37 +25,44 @@ class Param:
     read_only: bool = False    # a change at run time would be unsafe
 
 
-MODEL = Param('model', 'uav10', 'robot model: planar_two_rotor, uav10 or tello_translational',
-              choices=('planar_two_rotor', 'uav10', 'tello_translational'), read_only=True)
+MODEL = Param('model', 'uav10', 'robot model: planar_two_rotor, uav10, tello_translational or velocity_setpoint',
+              choices=('planar_two_rotor', 'uav10', 'tello_translational', 'velocity_setpoint'), read_only=True)
 CONSTANTS = Param('model_constants', [], "the model's constants in the order of models.constant_names; "
                   'empty: the defaults (the paper\'s values)', -1e6, 1e6, read_only=True)
 RADIUS = Param('robot_radius', 0.2, 'robot radius r (m), Table I', 0.0, 5.0, read_only=True)
+STAMPED = Param('enable_stamped_cmd_vel', True, 'velocity models: cmd_vel and cmd_vel_nominal are TwistStamped '
+                '(false: plain Twist, in base_link)', read_only=True)
 
 SECTIONS = {
     'map_server': (
-        Param('map_file', '', 'YAML map file (relative paths: to the config file); empty: random map'),
-        Param('random_count', 0, 'cubes of a random map when map_file is empty', 0, 100000),
-        Param('random_size', 2.0, 'edge of the random cubes (m)', 0.01, 100.0),
-        Param('random_seed', 0, 'seed of the random map', 0, 2**31 - 1),
-        Param('bounds_min', [0.0, 0.0, 0.0], 'lower corner of a random map (m)', -1e6, 1e6, length=(2, 3)),
-        Param('bounds_max', [30.0, 30.0, 30.0], 'upper corner of a random map (m)', -1e6, 1e6, length=(2, 3)),
+        Param('map_file', '', 'YAML map file (relative paths: to the config file); empty: random map',
+              read_only=True),
+        Param('random_count', 0, 'cubes of a random map when map_file is empty', 0, 100000, read_only=True),
+        Param('random_size', 2.0, 'edge of the random cubes (m)', 0.01, 100.0, read_only=True),
+        Param('random_seed', 0, 'seed of the random map', 0, 2**31 - 1, read_only=True),
+        Param('bounds_min', [0.0, 0.0, 0.0], 'lower corner of a random map (m)', -1e6, 1e6, length=(2, 3),
+              read_only=True),
+        Param('bounds_max', [30.0, 30.0, 30.0], 'upper corner of a random map (m)', -1e6, 1e6, length=(2, 3),
+              read_only=True),
         Param('reveal_radius', 0.0, 'publish only cubes seen within this distance of the robot (m); 0: all',
-              0.0, 1e6),
-        Param('publish_period', 1.0, 'how often reveal mode checks for newly seen cubes (s)', 0.01, 60.0),
+              0.0, 1e6, read_only=True),
+        Param('publish_period', 1.0, 'how often reveal mode checks for newly seen cubes (s)', 0.01, 60.0,
+              read_only=True),
     ),
     'planner': (
         MODEL,
         CONSTANTS,
-        Param('grid_cell', 0.5, 'A* grid cell (m), Table I', 0.01, 10.0),
+        Param('grid_cell', 0.5, 'A* grid cell (m), Table I', 0.01, 10.0, read_only=True),
         RADIUS,
         Param('plan_clearance', 0.5, 'extra inflation of obstacles for A* beyond the robot radius (m)',
-              0.0, 10.0),
+              0.0, 10.0, read_only=True),
         Param('replan_distance', 1.0, 'replan when farther than this from the route (m)', 0.01, 100.0),
         Param('goal_tolerance', 0.5, 'within this distance the goal is reached (m)', 0.01, 100.0),
         Param('approach_radius', 2.0, 'within this distance of the goal, the LQR hold at the goal instead of '
               'the bang-bang nominal, which never brakes (m; 0: off)', 0.0, 100.0),
-        Param('seed', 0, 'seed of the random delta of the nominal (25)', 0, 2**31 - 1),
-        Param('command_period', 0.01, 'period of /cmd/nominal (s)', 0.001, 1.0),
+        Param('seed', 0, 'seed of the random delta of the nominal (25)', 0, 2**31 - 1, read_only=True),
+        Param('command_period', 0.01, 'period of the nominal command (s)', 0.001, 1.0, read_only=True),
+        STAMPED,
     ),
     'safety_filter': (
         MODEL,
@@ -75,36 +82,49 @@ SECTIONS = {
         Param('lqr_r_diag', [], 'diagonal of the LQR input weight R; empty: identity', 1e-9, 1e9,
               read_only=True),
         Param('state_timeout', 0.05, 'state older than this is stale: fallback (s)', 1e-3, 10.0),
-        Param('nominal_timeout', 0.05, 'nominal older than this is stale: filter hover (s)', 1e-3, 10.0),
+        Param('nominal_timeout', 0.0, 'nominal older than this is stale: filter hover (s); 0: the interface '
+              'default, 0.05 for cmd/nominal, 0.5 for cmd_vel_nominal', 0.0, 10.0),
+        STAMPED,
     ),
     'sim_plant': (
         MODEL,
         CONSTANTS,
-        Param('start', [2.0, 2.0, 2.0], 'initial position, at rest (m)', -1e6, 1e6, length=(2, 3)),
+        Param('start', [2.0, 2.0, 2.0], 'initial position, at rest (m); a change applies at the next ~/reset',
+              -1e6, 1e6, length=(2, 3)),
         Param('integration_step', 1e-3, 'RK4 step (s)', 1e-5, 0.1),
-        Param('odom_rate', 100.0, 'rate of /odom (Hz)', 1.0, 1000.0),
+        Param('odom_rate', 100.0, 'rate of odom (Hz, simulated time)', 1.0, 1000.0, read_only=True),
         Param('noise', 0.0, 'std. dev. of the noise added to every state component on /odom', 0.0, 10.0),
-        Param('delay', 0.0, 'age of the state published on /odom (s)', 0.0, 1.0),
+        Param('delay', 0.0, 'age of the state published on odom (s)', 0.0, 1.0),
         RADIUS,
+        Param('publish_clock', False, 'publish simulated time on /clock (run the other nodes with use_sim_time)',
+              read_only=True),
+        Param('real_time_factor', 1.0, 'simulated seconds per wall-clock second (with publish_clock)', 0.01, 100.0,
+              read_only=True),
+        STAMPED,
     ),
     'tello_bridge': (
         Param('tello_host', '192.168.10.1', "the drone's address (its own Wi-Fi network gives 192.168.10.1)",
               read_only=True),
         Param('rc_rate', 20.0, 'rate of rc stick commands (Hz)', 1.0, 100.0, read_only=True),
-        Param('cmd_timeout', 0.1, 'no fresh /cmd/safe for this long: rc 0 0 0 0 (hover) and WARN (s)', 0.01, 5.0),
+        Param('cmd_timeout', 0.1, 'no fresh cmd/safe or cmd_vel for this long: rc 0 0 0 0 (hover) and WARN (s)',
+              0.01, 5.0),
         Param('link_timeout', 0.5, 'no state packet for this long: link lost, ERROR, reconnect (s)', 0.1, 10.0),
-        Param('command_timeout', 2, 'wait for one reply to takeoff/land/... (s, whole)', 1, 10),
-        Param('command_retries', 2, 'tries after the first before a command is reported failed', 0, 10),
+        Param('command_timeout', 2, 'wait for one reply to takeoff/land/... (s, whole)', 1, 10, read_only=True),
+        Param('command_retries', 2, 'tries after the first before a command is reported failed', 0, 10,
+              read_only=True),
         Param('battery_land_threshold', 15, 'battery below this while flying: land (%)', 0, 100),
         Param('keepalive_period', 5.0, "keepalive while flying, well inside the Tello's 15 s auto-land (s)",
-              0.5, 14.0),
+              0.5, 14.0, read_only=True),
         Param('pose_source', 'velocity', 'where /odom position comes from: velocity (integrated, growing '
               'covariance), external (pose_topic), or mission_pad',
               choices=('velocity', 'external', 'mission_pad'), read_only=True),
-        Param('pose_topic', '/tello/external_pose', 'geometry_msgs/PoseStamped of motion capture (external)',
+        Param('pose_topic', 'tello/external_pose', 'geometry_msgs/PoseStamped of motion capture (external)',
               read_only=True),
         Param('origin', [0.0, 0.0, 0.0], 'map position of the take-off point (and of the mission pad) (m)',
               -1e6, 1e6, length=(3,), read_only=True),
+        Param('model_constants', [], 'tello_translational constants (models.constant_names); its stick gains turn '
+              'cmd_vel (m/s) into sticks; empty: the defaults', -1e6, 1e6, read_only=True),
+        STAMPED,
     ),
     'lcbf_sim': (
         Param('goal', [27.0, 27.0, 27.0], 'goal position (m)', -1e6, 1e6, length=(2, 3)),
@@ -128,6 +148,10 @@ def check_value(param, value, where):
         if param.length and len(value) not in param.length:
             raise ConfigError(f'{label}: expected {" or ".join(map(str, param.length))} numbers, got {len(value)}')
         return [check_value(Param(param.name, 0.0, '', param.low, param.high), v, where) for v in value]
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f'{label}: expected true or false, got {value!r}')
+        return value
     if isinstance(default, str):
         if not isinstance(value, str):
             raise ConfigError(f'{label}: expected a string, got {value!r}')

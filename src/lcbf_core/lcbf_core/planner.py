@@ -103,7 +103,8 @@ def astar(grid, start, goal):
 
 
 def bang_bang(model, axis, sign, rng):
-    """The nominal input for a move along +-axis: (21) planar, (25) quadrotor, full stick for the Tello."""
+    """The nominal input for a move along +-axis: (21) planar, (25) quadrotor, full stick or speed for the
+    velocity-tracking models."""
     if model.name == 'planar_two_rotor':
         top = model.u_max[0]
         table = {(0, 1): [top, 0.0], (0, -1): [0.0, top], (1, 1): [top, top], (1, -1): [0.0, 0.0]}   # (21)
@@ -117,8 +118,8 @@ def bang_bang(model, axis, sign, rng):
         else:
             u[axis] = sign * tilt
         return u
-    if model.name == 'tello_translational':
-        u = np.zeros(3)                   # full stick along the move, like (25) without the delta
+    if model.name in ('tello_translational', 'velocity_setpoint'):
+        u = np.zeros(3)                   # full stick (full speed) along the move, like (25) without the delta
         u[axis] = sign * model.u_max[axis]
         return u
     raise ValueError(f'no bang-bang nominal for model {model.name!r}')

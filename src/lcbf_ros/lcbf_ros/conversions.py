@@ -6,13 +6,12 @@ State <-> nav_msgs/Odometry, per model:
     twist.angular = (-wy, wx, 0) so the mapping is exact both ways.
   planar_two_rotor [px, vx, py, vy, theta, omega]: the vertical plane x-z, position (px, 0, py),
     pitch = theta, twist.angular.y = omega.
-  tello_translational [px, vx, py, vy, pz, vz]: position and velocity; level attitude.
+  tello_translational, velocity_setpoint [px, vx, py, vy, pz, vz]: position and velocity; level attitude
+    (the odometry's yaw is not a state: yaw_of() reads it for commands in base_link).
 twist.linear is the velocity in base_link (the Odometry convention): R' v.  The mapping is exact
 both ways for tilts below 90 degrees.
 
-Inputs <-> geometry_msgs/Vector3Stamped (x, y, z) = the model's inputs in order:
-  uav10 (ux pitch rad, uy roll-equivalent rad, uz thrust m/s^2); planar (f1, f2, 0);
-  tello_translational (stick fractions east, north, up in [-1, 1]).
+Inputs <-> messages: lcbf_ros.commands.
 
 Maps <-> visualization_msgs/MarkerArray: one CUBE_LIST marker per cube size (ns 'obstacles')
 and one CUBE (ns 'bounds') for the map's bounds.  Planar maps live in the x-z plane.
@@ -20,13 +19,14 @@ and one CUBE (ns 'bounds') for the map's bounds.  Planar maps live in the x-z pl
 import math
 
 import numpy as np
-from geometry_msgs.msg import Point, PoseStamped, Quaternion, Vector3Stamped
+from geometry_msgs.msg import Point, PoseStamped, Quaternion
 from nav_msgs.msg import Odometry, Path
 from visualization_msgs.msg import Marker, MarkerArray
 
 from lcbf_core import CubeWorld
 
 ENU_AXES = {2: (0, 2), 3: (0, 1, 2)}      # model position axis -> ENU axis
+VELOCITY_TRACKING = ('tello_translational', 'velocity_setpoint')      # [px, vx, py, vy, pz, vz], level
 
 
 def quaternion_from_rpy(roll, pitch, yaw=0.0):
@@ -61,7 +61,7 @@ def _split(model, x):
     if model.name == 'planar_two_rotor':
         px, vx, py, vy, theta, omega = x
         return np.array([px, 0.0, py]), np.array([vx, 0.0, vy]), 0.0, theta, np.array([0.0, omega, 0.0])
-    if model.name == 'tello_translational':
+    if model.name in VELOCITY_TRACKING:
         px, vx, py, vy, pz, vz = x
         return np.array([px, py, pz]), np.array([vx, vy, vz]), 0.0, 0.0, np.zeros(3)
     raise ValueError(f'no Odometry mapping for model {model.name!r}')
@@ -72,7 +72,7 @@ def _join(model, p, v, roll, pitch, w):
         return np.array([p[0], v[0], pitch, w[1], p[1], v[1], -roll, -w[0], p[2], v[2]])
     if model.name == 'planar_two_rotor':
         return np.array([p[0], v[0], p[2], v[2], pitch, w[1]])
-    if model.name == 'tello_translational':
+    if model.name in VELOCITY_TRACKING:
         return np.array([p[0], v[0], p[1], v[1], p[2], v[2]])
     raise ValueError(f'no Odometry mapping for model {model.name!r}')
 
@@ -101,17 +101,9 @@ def odom_to_state(model, msg):
     return _join(model, p, v, roll, pitch, w)
 
 
-def input_to_msg(u, stamp, frame_id='base_link'):
-    msg = Vector3Stamped()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame_id
-    padded = list(map(float, u)) + [0.0] * (3 - len(u))
-    msg.vector.x, msg.vector.y, msg.vector.z = padded
-    return msg
-
-
-def msg_to_input(model, msg):
-    return np.array([msg.vector.x, msg.vector.y, msg.vector.z][:model.m])
+def yaw_of(msg):
+    """The yaw (rad, ENU) of an Odometry message's orientation."""
+    return rpy_from_quaternion(msg.pose.pose.orientation)[2]
 
 
 def to_enu(k, positions):

@@ -1,7 +1,7 @@
-"""map_server: publishes the map's cubes on /map/obstacles (MarkerArray, latched).
+"""map_server: publishes the map's cubes on map/obstacles (MarkerArray, latched).
 
 reveal_radius > 0: a partially known map; only the cubes that have come within
-reveal_radius of the robot (from /odom) are published, and the map is
+reveal_radius of the robot (from odom) are published, and the map is
 republished whenever that set grows.
 """
 import os
@@ -27,11 +27,11 @@ class MapServer(Node):
         if cfg['map_file'] and not os.path.isabs(cfg['map_file']):
             cfg['map_file'] = os.path.join(params_file_dir(), cfg['map_file'])
         self.world = world_from(cfg)
-        self.pub = self.create_publisher(MarkerArray, '/map/obstacles', LATCHED)
+        self.pub = self.create_publisher(MarkerArray, 'map/obstacles', LATCHED)
         self.revealed = np.zeros(len(self.world), bool)
         if self.params['reveal_radius'] > 0:
             self.position = None
-            self.create_subscription(Odometry, '/odom', self.on_odom, STREAM)
+            self.create_subscription(Odometry, 'odom', self.on_odom, STREAM)
             self.create_timer(self.params['publish_period'], self.reveal)
             self.publish(self.revealed)
         else:

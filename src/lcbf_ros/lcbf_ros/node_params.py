@@ -7,7 +7,7 @@ import threading
 
 import rclpy
 import rclpy.executors
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.signals import SignalHandlerOptions
 
@@ -26,13 +26,23 @@ def _descriptor(p):
     return descriptor
 
 
-def declare(node, section):
+def _checked(p, value, where):
+    if isinstance(p.default, list):
+        value = [] if value is None else list(value)
+    return check_value(p, value, where)
+
+
+def declare(node, section, apply=None):
     """Declare every parameter of `section` with its description and range; returns the checked values.
 
     Raises ConfigError naming the node and the parameter when a value is out of range or of the wrong type.
+    A parameter that is not read-only is applied live: `ros2 param set` is checked as the file is (a bad
+    value is refused with the reason, which `ros2 param set` prints), then written into the returned dict,
+    which the node reads where it uses the value, and passed to apply(name, value) if given.
     """
     values = {}
-    for p in SECTIONS[section]:
+    params = {p.name: p for p in SECTIONS[section]}
+    for p in params.values():
         # An empty list default has no ROS type of its own: declare it as a double array, unset.
         default = rclpy.Parameter.Type.DOUBLE_ARRAY if p.default == [] else p.default
         node.declare_parameter(p.name, default, _descriptor(p))
@@ -40,9 +50,27 @@ def declare(node, section):
             value = node.get_parameter(p.name).value
         except ParameterUninitializedException:
             value = None
-        if isinstance(p.default, list):
-            value = [] if value is None else list(value)
-        values[p.name] = check_value(p, value, node.get_name())
+        values[p.name] = _checked(p, value, node.get_name())
+
+    def check(changes):
+        for change in changes:
+            if change.name in params:
+                try:
+                    _checked(params[change.name], change.value, node.get_name())
+                except ConfigError as e:
+                    return SetParametersResult(successful=False, reason=str(e))
+        return SetParametersResult(successful=True)
+
+    def store(changes):
+        for change in changes:
+            if change.name in params:
+                values[change.name] = _checked(params[change.name], change.value, node.get_name())
+                node.get_logger().info(f'{change.name} set to {values[change.name]!r}')
+                if apply is not None:
+                    apply(change.name, values[change.name])
+
+    node.add_on_set_parameters_callback(check)
+    node.add_post_set_parameters_callback(store)
     return values
 
 

@@ -1,20 +1,22 @@
-"""planner: A* over /map/obstacles from /odom to /goal_pose, publishing the paper's bang-bang
-nominal on /cmd/nominal every command_period and the route on /planner/path.
+"""planner: A* over map/obstacles from odom to goal_pose, publishing the paper's bang-bang
+nominal every command_period (cmd/nominal, or cmd_vel_nominal for a velocity model: lcbf_ros.commands)
+and the route on planner/path.
 
 It replans when the robot leaves the route or the map changes, and reports "no route" on
-/diagnostics (the nominal is then the hover input).  Without a goal it holds the current
+/diagnostics (the nominal is then the hover input).  replan_distance, goal_tolerance and
+approach_radius apply live.  Without a goal it holds the current
 position with an LQR law (Q = I, R = I).
 """
 import numpy as np
-from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from lcbf_core.factory import make_planner, model_from
 
-from . import diagnostics
-from .conversions import from_enu, input_to_msg, markers_to_world, odom_to_state, route_to_path
+from . import commands, diagnostics
+from .conversions import from_enu, markers_to_world, odom_to_state, route_to_path, yaw_of
 from .node_params import declare, spin_node
 from .qos import LATCHED, STREAM
 
@@ -22,18 +24,20 @@ from .qos import LATCHED, STREAM
 class PlannerNode(Node):
     def __init__(self, **node_options):
         super().__init__('planner', **node_options)
-        self.params = declare(self, 'planner')
-        self.k = model_from(self.params).k
+        self.params = declare(self, 'planner', self.apply_parameter)
+        self.model = model_from(self.params)
+        self.k = self.model.k
         self.planner = None
         self.goal = None
         self.x = None
         self.x_stamp = None
-        self.cmd_pub = self.create_publisher(Vector3Stamped, '/cmd/nominal', STREAM)
-        self.path_pub = self.create_publisher(Path, '/planner/path', LATCHED)
+        self.yaw = 0.0
+        self.cmd_pub = commands.CommandPublisher(self, self.model, 'nominal', self.params['enable_stamped_cmd_vel'])
+        self.path_pub = self.create_publisher(Path, 'planner/path', LATCHED)
         self.diag = diagnostics.Reporter(self)
-        self.create_subscription(MarkerArray, '/map/obstacles', self.on_map, LATCHED)
-        self.create_subscription(Odometry, '/odom', self.on_odom, STREAM)
-        self.create_subscription(PoseStamped, '/goal_pose', self.on_goal, STREAM)
+        self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED)
+        self.create_subscription(Odometry, 'odom', self.on_odom, STREAM)
+        self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, STREAM)
         self.create_timer(self.params['command_period'], self.on_timer)
 
     def on_map(self, msg):
@@ -45,9 +49,13 @@ class PlannerNode(Node):
         if self.goal is not None:
             self.planner.set_goal(self.goal)
 
+    def apply_parameter(self, name, value):
+        if self.planner is not None and name in ('replan_distance', 'goal_tolerance', 'approach_radius'):
+            setattr(self.planner, name, value)
+
     def on_odom(self, msg):
         if self.planner is not None:
-            self.x, self.x_stamp = odom_to_state(self.planner.model, msg), msg.header.stamp
+            self.x, self.x_stamp, self.yaw = odom_to_state(self.model, msg), msg.header.stamp, yaw_of(msg)
 
     def on_goal(self, msg):
         if self.planner is None:
@@ -64,7 +72,7 @@ class PlannerNode(Node):
         if self.x is None or not np.all(np.isfinite(self.x)):
             return self.diag.report(diagnostics.WARN, 'no valid state yet')
         cmd = self.planner.command(self.x)
-        self.cmd_pub.publish(input_to_msg(cmd.u, self.x_stamp))
+        self.cmd_pub.publish(cmd.u, self.x_stamp, self.yaw)
         if cmd.replanned and self.planner.route is not None:
             self.path_pub.publish(route_to_path(self.planner.model.k, self.planner.route_points,
                                                 self.get_clock().now().to_msg()))

@@ -1,14 +1,16 @@
-"""safety_filter: the Lyapunov-CBF QP between /cmd/nominal and /cmd/safe.
+"""safety_filter: the Lyapunov-CBF QP between the nominal and the safe command.
 
-A command goes out as soon as a fresh /odom arrives (at most one per half
+Commands are the model's inputs on cmd/nominal -> cmd/safe (Vector3Stamped), or for a velocity model
+velocity set-points on cmd_vel_nominal -> cmd_vel (TwistStamped or Twist; lcbf_ros.commands).
+A command goes out as soon as a fresh odom arrives (at most one per half
 switch period), so the state-to-command latency is one filter step; a timer
-at switch_period sends one whenever a period passes without, so /cmd/safe
-keeps its rate when /odom slows or stops.  Every command carries the stamp of
-the state it was computed from.
+at switch_period sends one whenever a period passes without, so the command
+keeps its rate when odom slows or stops.  Every command carries the stamp of
+the state it was computed from.  Ages are measured on the node's clock (use_sim_time works).
 
 - no map yet: hover (the equilibrium input), diagnostic WARN;
 - no state, or state older than state_timeout (by arrival time): hover, ERROR;
-- nominal older than nominal_timeout: the hover nominal is filtered, WARN;
+- nominal older than nominal_timeout (0: the interface's default): the hover nominal is filtered, WARN;
 - NaN/Inf anywhere: the filter's invalid_input fallback, ERROR; the node keeps running;
 - a new map is applied online through the core's cache invalidation.
 """
@@ -16,7 +18,6 @@ import collections
 import time
 
 import numpy as np
-from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -24,8 +25,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from lcbf_core.factory import make_filter, model_and_clf
 
-from . import diagnostics
-from .conversions import input_to_msg, markers_to_world, msg_to_input, odom_to_state, to_enu
+from . import commands, diagnostics
+from .conversions import markers_to_world, odom_to_state, to_enu, yaw_of
 from .node_params import declare, spin_node
 from .qos import LATCHED, STREAM
 
@@ -39,21 +40,23 @@ LEVELS = {'ok': diagnostics.OK, 'fallback_infeasible': diagnostics.WARN, 'fallba
 class SafetyFilterNode(Node):
     def __init__(self, **node_options):
         super().__init__('safety_filter', **node_options)
-        self.params = declare(self, 'safety_filter')
+        self.params = declare(self, 'safety_filter', self.apply_parameter)
         self.model, _, _ = model_and_clf(self.params)       # checks the model and the CLF weights now
         self.filter = None
         self.x = self.x_time = self.x_stamp = None
-        self.u_nom = self.u_nom_time = None
+        self.yaw = 0.0
+        self.nominal = self.u_nom_time = None
         self.last_publish = -np.inf
         self.ticks = 0
         self.tick_times = collections.deque(maxlen=1001)     # for the timer's period jitter
-        self.cmd_pub = self.create_publisher(Vector3Stamped, '/cmd/safe', STREAM)
-        self.state_pub = self.create_publisher(JointState, '/safety_filter/state', STREAM)
-        self.marker_pub = self.create_publisher(MarkerArray, '/safety_filter/level_set', STREAM)
+        stamped = self.params['enable_stamped_cmd_vel']
+        self.cmd_pub = commands.CommandPublisher(self, self.model, 'safe', stamped)
+        self.state_pub = self.create_publisher(JointState, 'safety_filter/state', STREAM)
+        self.marker_pub = self.create_publisher(MarkerArray, 'safety_filter/level_set', STREAM)
         self.diag = diagnostics.Reporter(self)
-        self.create_subscription(Odometry, '/odom', self.on_odom, STREAM)
-        self.create_subscription(Vector3Stamped, '/cmd/nominal', self.on_nominal, STREAM)
-        self.create_subscription(MarkerArray, '/map/obstacles', self.on_map, LATCHED)
+        self.create_subscription(Odometry, 'odom', self.on_odom, STREAM)
+        commands.subscribe(self, self.model, 'nominal', self.on_nominal, stamped, lambda: self.yaw)
+        self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED)
         self.period = self.params['switch_period']
         self.create_timer(self.period, self.on_timer)
 
@@ -67,23 +70,32 @@ class SafetyFilterNode(Node):
             changed = self.filter.set_world(world)
             self.get_logger().info(f'map updated online: {changed} cubes changed, {len(world)} in all')
 
+    def apply_parameter(self, name, value):
+        if name == 'gamma' and self.filter is not None:
+            self.filter.gamma = value
+
+    def now(self):
+        """The node's clock in seconds (ROS time under use_sim_time)."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
     def on_odom(self, msg):
         self.x = odom_to_state(self.model, msg)
-        self.x_time, self.x_stamp = time.monotonic(), msg.header.stamp
-        if time.monotonic() - self.last_publish >= 0.5 * self.period:
+        self.yaw = yaw_of(msg)
+        self.x_time, self.x_stamp = self.now(), msg.header.stamp
+        if self.x_time - self.last_publish >= 0.5 * self.period:
             self.publish()
 
-    def on_nominal(self, msg):
-        self.u_nom, self.u_nom_time = msg_to_input(self.model, msg), time.monotonic()
+    def on_nominal(self, command):
+        self.nominal, self.u_nom_time = command, self.now()
 
     def on_timer(self):
         self.ticks += 1
         self.tick_times.append(time.monotonic())
-        if time.monotonic() - self.last_publish >= 1.2 * self.period:
+        if self.now() - self.last_publish >= 1.2 * self.period:
             self.publish()
 
     def publish(self):
-        now = time.monotonic()
+        now = self.now()
         self.last_publish = now
         stamp = self.get_clock().now().to_msg()
         if self.filter is None:
@@ -91,19 +103,23 @@ class SafetyFilterNode(Node):
         if self.x is None or now - self.x_time > self.params['state_timeout']:
             age = 'no state' if self.x is None else f'state {1e3 * (now - self.x_time):.0f} ms old'
             return self.send(self.model.u_eq, stamp, 'stale_state', diagnostics.ERROR, f'{age}: hover')
-        nominal_fresh = self.u_nom is not None and now - self.u_nom_time <= self.params['nominal_timeout']
-        u_nom = self.u_nom if nominal_fresh else self.model.u_eq
+        timeout = commands.nominal_timeout(self.model, self.params['nominal_timeout'])
+        nominal_fresh = self.nominal is not None and now - self.u_nom_time <= timeout
+        u_nom = self.nominal.u if nominal_fresh else self.model.u_eq
         t0 = time.perf_counter()
         out = self.filter.step(now, self.x, u_nom)
         solve_ms = 1e3 * (time.perf_counter() - t0)
         message = out.status if nominal_fresh else f'{out.status}; nominal stale: filtering hover'
         level = LEVELS[out.status] if nominal_fresh else max(LEVELS[out.status], diagnostics.WARN)
-        self.send(out.u, self.x_stamp, out.status, level, message, out, u_nom, solve_ms)
+        self.send(out.u, self.x_stamp, out.status, level, message, out, u_nom, solve_ms,
+                  self.nominal if nominal_fresh else None)
         if self.ticks % 10 == 0:
             self.publish_level_set(out)
 
-    def send(self, u, stamp, status, level, message, out=None, u_nom=None, solve_ms=0.0):
-        self.cmd_pub.publish(input_to_msg(u, stamp))
+    def send(self, u, stamp, status, level, message, out=None, u_nom=None, solve_ms=0.0, nominal=None):
+        """nominal: the fresh nominal Command, whose frame and yaw rate the command keeps."""
+        self.cmd_pub.publish(u, stamp, self.yaw, nominal is not None and nominal.body_frame,
+                             0.0 if nominal is None else nominal.yaw_rate)
         q = np.full(3, np.nan) if out is None else np.r_[out.q, np.full(3 - len(out.q), 0.0)]
         du = float(np.linalg.norm(u - u_nom)) if u_nom is not None else float('nan')
         state = JointState()

@@ -1,15 +1,20 @@
 """sim_plant: the simulated robot. Integrates the full nonlinear model with RK4 at integration_step
-(1 ms), holding the last /cmd/safe (hover before the first), publishes /odom at odom_rate and
-/sim/collision (latched) against the cubes of /map/obstacles inflated by the robot radius.
-~/reset (std_srvs/Trigger) puts it back at the start."""
+(1 ms), holding the last safe command (cmd/safe, or cmd_vel for a velocity model; hover before the
+first), publishes odom at odom_rate and sim/collision (latched) against the cubes of map/obstacles
+inflated by the robot radius.  ~/reset (std_srvs/Trigger) puts it back at the start.
+
+With publish_clock it is the graph's clock: simulated time starts at 0, runs real_time_factor times
+as fast as the wall clock and goes out on /clock, so the other nodes run with use_sim_time."""
 import collections
 import time
 
 import numpy as np
-from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
@@ -17,9 +22,12 @@ from visualization_msgs.msg import MarkerArray
 from lcbf_core.factory import model_from
 from lcbf_core.sim import rk4_step
 
-from .conversions import markers_to_world, msg_to_input, state_to_odom
+from . import commands
+from .conversions import markers_to_world, state_to_odom
 from .node_params import declare, spin_node
-from .qos import LATCHED, STREAM
+from .qos import CLOCK, LATCHED, STREAM
+
+MAX_CATCH_UP = 0.05      # simulated seconds integrated at most per tick
 
 
 class SimPlant(Node):
@@ -29,22 +37,30 @@ class SimPlant(Node):
         self.model = model_from(self.params)
         if len(self.params['start']) != self.model.k:
             raise ValueError(f"sim_plant: start needs {self.model.k} coordinates for {self.model.name}")
+        self.rate = self.params['real_time_factor']
+        if self.rate != 1.0 and not self.params['publish_clock']:
+            raise ValueError('sim_plant: real_time_factor needs publish_clock: true (the other nodes must '
+                             'run on the simulated clock)')
         self.rng = np.random.default_rng(0)
         self.world = None
-        self.odom_pub = self.create_publisher(Odometry, '/odom', STREAM)
-        self.collision_pub = self.create_publisher(Bool, '/sim/collision', LATCHED)
-        self.create_subscription(Vector3Stamped, '/cmd/safe', self.on_command, STREAM)
-        self.create_subscription(MarkerArray, '/map/obstacles', self.on_map, LATCHED)
+        self.sim_time = 0.0
+        self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK) if self.params['publish_clock'] else None
+        self.odom_pub = self.create_publisher(Odometry, 'odom', STREAM)
+        self.collision_pub = self.create_publisher(Bool, 'sim/collision', LATCHED)
+        commands.subscribe(self, self.model, 'safe', self.on_command, self.params['enable_stamped_cmd_vel'])
+        self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.reset()
-        self.create_timer(1.0 / self.params['odom_rate'], self.tick)
+        # The wall clock drives the simulation, whatever use_sim_time says: it is the clock's source.
+        self.create_timer(1.0 / (self.params['odom_rate'] * self.rate), self.tick,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def reset(self):
         self.x = self.model.equilibrium(np.array(self.params['start']))
         self.u = self.model.u_eq.copy()
         self.collided = False
-        self.last_tick = time.monotonic()
-        self.history = collections.deque()         # (time, state) for the delay
+        self.last_wall = time.monotonic()
+        self.history = collections.deque()         # (simulated time, state) for the delay
         self.collision_pub.publish(Bool(data=False))
 
     def on_reset(self, request, response):
@@ -52,28 +68,33 @@ class SimPlant(Node):
         response.success, response.message = True, f"reset to {self.params['start']}"
         return response
 
-    def on_command(self, msg):
-        u = msg_to_input(self.model, msg)
-        if np.all(np.isfinite(u)):
-            self.u = np.clip(u, self.model.u_min, self.model.u_max)
+    def on_command(self, command):
+        if np.all(np.isfinite(command.u)):
+            self.u = np.clip(command.u, self.model.u_min, self.model.u_max)
         else:
             self.get_logger().warning('non-finite command ignored; holding the last one', throttle_duration_sec=1.0)
 
     def on_map(self, msg):
         self.world = markers_to_world(self.model.k, msg)
 
+    def now(self):
+        """The stamp for what is published now: simulated time with publish_clock, else the node's clock."""
+        if self.clock_pub is None:
+            return self.get_clock().now()
+        return Time(nanoseconds=int(round(self.sim_time * 1e9)), clock_type=ClockType.ROS_TIME)
+
     def tick(self):
-        now = time.monotonic()
+        wall = time.monotonic()
         dt = self.params['integration_step']
-        steps = int(round((now - self.last_tick) / dt))
-        if steps * dt > 0.05:
+        steps = int(round(self.rate * (wall - self.last_wall) / dt))
+        if steps * dt > MAX_CATCH_UP:
             # Far behind the wall clock (an overloaded machine): let simulated time slow down rather
             # than jump, so the controller never sees a state it could not have reacted to.
             self.get_logger().warning(f'{1e3 * steps * dt:.0f} ms behind real time; slowing down',
                                       throttle_duration_sec=5.0)
-            steps = int(round(0.05 / dt))
-            self.last_tick = now - steps * dt
-        self.last_tick += steps * dt
+            steps = int(round(MAX_CATCH_UP / dt))
+            self.last_wall = wall - steps * dt / self.rate
+        self.last_wall += steps * dt / self.rate
         pos = list(self.model.position_index)
         for _ in range(steps):
             self.x = rk4_step(self.model, self.x, self.u, dt)
@@ -83,13 +104,16 @@ class SimPlant(Node):
                     self.collided = True
                     self.collision_pub.publish(Bool(data=True))
                     self.get_logger().error(f'collision at {np.round(self.x[pos], 3).tolist()}')
-        self.history.append((now, self.x.copy()))
-        while len(self.history) > 1 and self.history[1][0] <= now - self.params['delay']:
+        self.sim_time += steps * dt
+        if self.clock_pub is not None:
+            self.clock_pub.publish(ClockMsg(clock=self.now().to_msg()))
+        self.history.append((self.sim_time, self.x.copy()))
+        while len(self.history) > 1 and self.history[1][0] <= self.sim_time - self.params['delay']:
             self.history.popleft()
         seen_at, seen = self.history[0]
         if self.params['noise'] > 0:
             seen = seen + self.rng.normal(size=self.model.n) * self.params['noise']
-        stamp = self.get_clock().now() - Duration(nanoseconds=int((now - seen_at) * 1e9))
+        stamp = self.now() - Duration(nanoseconds=int((self.sim_time - seen_at) * 1e9))
         self.odom_pub.publish(state_to_odom(self.model, seen, stamp.to_msg()))
 
 

@@ -6,12 +6,12 @@ import pytest
 from builtin_interfaces.msg import Time
 
 from lcbf_core import CubeWorld, models
-from lcbf_ros.conversions import (input_to_msg, markers_to_world, msg_to_input, odom_to_state,
-                                  quaternion_from_rpy, rotation, rpy_from_quaternion, state_to_odom,
-                                  world_to_markers)
+from lcbf_ros.commands import input_to_msg, msg_to_input
+from lcbf_ros.conversions import (markers_to_world, odom_to_state, quaternion_from_rpy, rotation,
+                                  rpy_from_quaternion, state_to_odom, world_to_markers)
 
 
-@pytest.mark.parametrize('name', ['uav10', 'planar_two_rotor', 'tello_translational'])
+@pytest.mark.parametrize('name', models.names())
 def test_state_round_trip(name):
     model = models.get(name)
     rng = np.random.default_rng(0)

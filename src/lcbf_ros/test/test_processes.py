@@ -16,7 +16,8 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import MarkerArray
 
 from lcbf_core import models
-from lcbf_ros.conversions import input_to_msg, state_to_odom
+from lcbf_ros.commands import input_to_msg
+from lcbf_ros.conversions import state_to_odom
 from lcbf_ros.demo import node_environment, start_nodes, stop_nodes
 from lcbf_ros.qos import LATCHED, STREAM
 from lcbf_ros.safety_filter_node import STATE_FIELDS, STATUS_CODES

@@ -1,20 +1,24 @@
-"""tello_bridge: /cmd/safe to Tello rc sticks at a steady rate, Tello state to /odom, with watchdogs.
+"""tello_bridge: safe commands to Tello rc sticks at a steady rate, Tello state to odom, with watchdogs.
 
-- rc a b c d every 1/rc_rate while flying, from the newest /cmd/safe (tello_translational stick
-  fractions, ENU); none fresher than cmd_timeout: rc 0 0 0 0 (the Tello's hover) and WARN.
-- /odom from pose_source; /tello/battery (sensor_msgs/BatteryState); link, height, time of flight
+- rc a b c d every 1/rc_rate while flying, from the newest command: cmd/safe (tello_translational
+  stick fractions, ENU) or cmd_vel (geometry_msgs/TwistStamped or Twist, m/s in map or base_link,
+  turned into sticks by the model's gains; angular.z is ignored: the bridge never commands yaw);
+  none fresher than cmd_timeout: rc 0 0 0 0 (the Tello's hover) and WARN.
+- odom from pose_source; tello/battery (sensor_msgs/BatteryState); link, height, time of flight
   and temperature on /diagnostics.
 - no state packet for link_timeout: link lost, ERROR, `command` resent every second.
 - battery below battery_land_threshold while flying: land.  keepalive every keepalive_period.
 - ~/takeoff, ~/land, ~/emergency (std_srvs/Trigger) wait on the link's worker thread, not the
   executor's; every command is retried command_retries times with command_timeout each, then reported.
 - SIGINT or SIGTERM: land if flying, close the sockets, exit 0.
+Its watchdogs run on the wall clock, whatever use_sim_time says: the drone lives in real time.
 """
+import math
 import sys
 import time
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, Vector3Stamped
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.node import Node
@@ -22,8 +26,9 @@ from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
 
 from lcbf_core import models
-from lcbf_ros import diagnostics
-from lcbf_ros.conversions import msg_to_input, state_to_odom
+from lcbf_core.factory import model_from
+from lcbf_ros import commands, diagnostics
+from lcbf_ros.conversions import state_to_odom
 from lcbf_ros.executors import QueuedTaskSafeExecutor
 from lcbf_ros.node_params import declare, spin_node
 from lcbf_ros.qos import STREAM
@@ -38,8 +43,10 @@ class TelloBridge(Node):
     def __init__(self, **node_options):
         super().__init__('tello_bridge', **node_options)
         self.params = declare(self, 'tello_bridge')
-        self.model = models.get('tello_translational')
         p = self.params
+        self.model = model_from({'model': 'tello_translational', 'model_constants': p['model_constants']})
+        gains = self.model.params
+        self.stick_gains = np.array([gains['gain_xy'], gains['gain_xy'], gains['gain_z']])      # m/s at full stick
         self.link = TelloLink(p['tello_host'], p['command_timeout'], p['command_retries'])
         self.command_wait = (p['command_retries'] + 1) * p['command_timeout'] + 1.0
         self.flying = False
@@ -57,10 +64,12 @@ class TelloBridge(Node):
         self.telemetry = None
         self.pending_connect = None
         self.last_connect_try = -np.inf
-        self.odom_pub = self.create_publisher(Odometry, '/odom', STREAM)
-        self.battery_pub = self.create_publisher(BatteryState, '/tello/battery', 10)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', STREAM)
+        self.battery_pub = self.create_publisher(BatteryState, 'tello/battery', 10)
         self.diag = diagnostics.Reporter(self)
-        self.create_subscription(Vector3Stamped, '/cmd/safe', self.on_command, STREAM)
+        commands.subscribe(self, self.model, 'safe', self.on_command)
+        commands.subscribe(self, models.get('velocity_setpoint'), 'safe', self.on_cmd_vel,
+                           p['enable_stamped_cmd_vel'], self.yaw_enu)
         if p['pose_source'] == 'external':
             self.create_subscription(PoseStamped, p['pose_topic'], self.on_external_pose, STREAM)
         timers = MutuallyExclusiveCallbackGroup()
@@ -104,8 +113,17 @@ class TelloBridge(Node):
         return handle
 
     # --- callbacks ----------------------------------------------------------------------
-    def on_command(self, msg):
-        self.u, self.u_time = msg_to_input(self.model, msg), time.monotonic()
+    def yaw_enu(self):
+        """The drone's yaw (rad, ENU: counter-clockwise from map +x); the Tello reports it clockwise."""
+        return -math.radians(self.telemetry.yaw_deg) if self.telemetry is not None else 0.0
+
+    def on_command(self, command):
+        self.u, self.u_time = command.u, time.monotonic()
+
+    def on_cmd_vel(self, command):
+        """A velocity set-point (m/s, ENU) as stick fractions: the model's v' = (gain u - v) / tau settles
+        at v = gain u."""
+        self.u, self.u_time = command.u / self.stick_gains, time.monotonic()
 
     def on_external_pose(self, msg):
         p = msg.pose.position

@@ -8,20 +8,23 @@ import os
 import subprocess
 import time
 
+from lcbf_ros.processes import executable
+
 
 def _ip(*args, check=True):
     return subprocess.run(['ip', *args], check=check, capture_output=True, text=True)
 
 
 class EmulatedTello:
-    def __init__(self, index, log_path, *emulator_args, install='install'):
+    def __init__(self, index, log_path, *emulator_args, env=None):
+        """env: where the installed tello_emulator is found (default: this process's environment)."""
         self.index = int(index) % 250
         self.ns = f'lcbf-tello-{self.index}'
         self.host_if, self.tello_if = f'lcbf-h{self.index}', f'lcbf-t{self.index}'
         self.host_address, self.address = f'10.213.{self.index}.1', f'10.213.{self.index}.2'
         self.log_path = log_path
         self.args = list(emulator_args)
-        self.install = install
+        self.env = dict(os.environ if env is None else env, ROS_DOMAIN_ID='0')
         self.proc = None
 
     def start(self):
@@ -38,10 +41,9 @@ class EmulatedTello:
         return self
 
     def run_emulator(self):
-        from lcbf_ros.demo import node_environment
-        exe = os.path.join(self.install, 'lcbf_tello', 'lib', 'lcbf_tello', 'tello_emulator')
+        exe = executable('lcbf_tello', 'tello_emulator', self.env)
         self.proc = subprocess.Popen(['ip', 'netns', 'exec', self.ns, exe, '--bind', self.address,
-                                      '--log', self.log_path, *self.args], env=node_environment(self.install, 0),
+                                      '--log', self.log_path, *self.args], env=self.env,
                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
         time.sleep(0.5)
         if self.proc.poll() is not None:

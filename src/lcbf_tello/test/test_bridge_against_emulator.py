@@ -17,7 +17,7 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
 
-from lcbf_ros.conversions import input_to_msg
+from lcbf_ros.commands import input_to_msg
 from lcbf_ros.demo import node_environment, stop_nodes
 from lcbf_ros.qos import STREAM
 from lcbf_tello.testhost import EmulatedTello

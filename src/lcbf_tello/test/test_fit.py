@@ -7,7 +7,8 @@ from builtin_interfaces.msg import Time
 
 from lcbf_core import models
 from lcbf_core.sim import rk4_step
-from lcbf_ros.conversions import input_to_msg, state_to_odom
+from lcbf_ros.commands import input_to_msg
+from lcbf_ros.conversions import state_to_odom
 
 ROOT = os.path.join(os.path.dirname(__file__), '..', '..', '..')
 spec = importlib.util.spec_from_file_location('fit_tello', os.path.join(ROOT, 'scripts', 'fit_tello.py'))

@@ -1,0 +1,86 @@
+"""Installed nodes as processes, found the way `ros2 run` finds them: the demo, the tests, the
+benchmarks and lcbf_tello's test host start and stop nodes with these.
+
+A node is (package, executable).  Its executable is <prefix>/lib/<package>/<executable>, the prefix
+the one on AMENT_PREFIX_PATH whose ament index lists the package.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+SUITE = (('lcbf_ros', 'map_server'), ('lcbf_ros', 'sim_plant'), ('lcbf_ros', 'safety_filter'),
+         ('lcbf_ros', 'planner'))
+
+
+def sourced_environment(install='install', base=None):
+    """The environment of a shell that sourced <install>/setup.bash, as a user does, on top of `base`
+    (default os.environ) without its PYTHONPATH, so that only the installed packages import.
+
+    This interpreter's prefix stays on AMENT_PREFIX_PATH: on these machines the ROS wheels' share files
+    live there (on a Jazzy install, sourcing /opt/ros/jazzy/setup.bash puts that prefix there).
+    """
+    setup = os.path.join(os.path.abspath(install), 'setup.bash')
+    if not os.path.exists(setup):
+        raise FileNotFoundError(f'{setup} not found: run `make build` first')
+    env = dict(os.environ if base is None else base)
+    env.pop('PYTHONPATH', None)
+    prefixes = [p for p in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
+    env['AMENT_PREFIX_PATH'] = os.pathsep.join(prefixes + ([] if sys.prefix in prefixes else [sys.prefix]))
+    out = subprocess.run(['bash', '-c', f'. "{setup}" && env -0'], env=env, capture_output=True, check=True)
+    return dict(item.split('=', 1) for item in out.stdout.decode().split('\0') if '=' in item)
+
+
+def package_prefix(package, env=None):
+    """The install prefix of `package` on env's (default os.environ) AMENT_PREFIX_PATH."""
+    env = os.environ if env is None else env
+    for prefix in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        if prefix and os.path.exists(os.path.join(prefix, 'share', 'ament_index', 'resource_index', 'packages',
+                                                  package)):
+            return prefix
+    raise FileNotFoundError(f'package {package!r} is not on AMENT_PREFIX_PATH: build the workspace and '
+                            f'source install/setup.bash')
+
+
+def executable(package, name, env=None):
+    """What `ros2 run package name` runs."""
+    path = os.path.join(package_prefix(package, env), 'lib', package, name)
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path}: no executable {name!r} in package {package!r}')
+    return path
+
+
+def share_directory(package, env=None):
+    return os.path.join(package_prefix(package, env), 'share', package)
+
+
+def start_nodes(nodes, config, log_dir, env, ros_args=(), extra_args=None, cwd=None):
+    """{name: Popen} of each (package, executable) node with `--ros-args --params-file config`, in a
+    process group of its own, logging to log_dir/<name>.log.
+
+    ros_args: more --ros-args for every node (a namespace, say); extra_args: {name: [more --ros-args]}.
+    """
+    procs = {}
+    for package, name in nodes:
+        args = [executable(package, name, env), '--ros-args', '--params-file', config, *ros_args,
+                *(extra_args or {}).get(name, [])]
+        with open(os.path.join(log_dir, f'{name}.log'), 'w') as log:
+            procs[name] = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=cwd,
+                                           start_new_session=True)
+    return procs
+
+
+def stop_nodes(procs, timeout=5.0):
+    """SIGINT each process group, then SIGKILL what is left; returns the exit codes."""
+    for p in procs.values():
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+    deadline = time.monotonic() + timeout
+    for p in procs.values():
+        try:
+            p.wait(max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    return {name: p.returncode for name, p in procs.items()}
