@@ -8,6 +8,8 @@ PACKAGES := src/lcbf_core src/lcbf_ros src/lcbf_tello
 # Run the packages from source; the venv's prefix lets ament_index find the ROS messages.
 export PYTHONPATH := $(subst $(eval) ,:,$(addprefix $(CURDIR)/,$(PACKAGES)))
 export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
+# What a user's shell has after `source install/setup.bash`: the installed packages, not the sources.
+INSTALLED := env -u PYTHONPATH bash -c '. install/setup.bash && exec "$$0" "$$@"'
 
 .PHONY: setup build test bench demo demo-tello sim reproduce clean
 
@@ -34,10 +36,10 @@ reproduce: setup
 	$(PY) scripts/reproduce.py
 
 demo: build
-	$(PY) -m lcbf_ros.demo --config config/uav3d_sim.yaml --out out/demo
+	$(INSTALLED) $(PY) -m lcbf_ros.demo --out out/demo
 
 demo-tello: build
-	$(PY) -m lcbf_ros.demo --tello --config config/tello_hw.yaml --out out/demo-tello --timeout 90
+	$(INSTALLED) $(PY) -m lcbf_tello.demo --out out/demo-tello
 
 sim: setup
 	$(PY) -m lcbf_core.cli --config config/uav3d_sim.yaml --out out/sim

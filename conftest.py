@@ -1,9 +1,14 @@
 """Fixtures shared by every package's tests."""
 import itertools
 import os
+import pathlib
 
 import pytest
 
+from lcbf_ros.processes import SUITE, sourced_environment, start_nodes, stop_nodes
+
+ROOT = pathlib.Path(__file__).resolve().parent
+INSTALL = ROOT / 'install'
 _domains = itertools.count(int(os.environ.get('LCBF_TEST_DOMAIN_BASE', '60')) + os.getpid() % 40)
 
 
@@ -11,3 +16,34 @@ _domains = itertools.count(int(os.environ.get('LCBF_TEST_DOMAIN_BASE', '60')) + 
 def domain_id():
     """A ROS_DOMAIN_ID of its own for each test, so tests do not see each other."""
     return next(_domains) % 230
+
+
+@pytest.fixture(scope='session')
+def installed_env():
+    """The environment of a user's shell after `source install/setup.bash` (make test builds first): the
+    installed packages only, no source tree on PYTHONPATH."""
+    return sourced_environment(INSTALL)
+
+
+@pytest.fixture
+def node_env(installed_env, domain_id):
+    return dict(installed_env, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
+
+
+@pytest.fixture
+def launch(node_env, tmp_path):
+    """launch(config, nodes=SUITE, ros_args=(), extra_args=None) -> {name: Popen}: installed nodes started
+    as `ros2 run` would, from a directory outside the workspace (tmp_path, where their logs go too).
+    Whatever is still running at the end of the test is stopped."""
+    started = []
+
+    def start(config, nodes=SUITE, ros_args=(), extra_args=None, log_dir=None):
+        log_dir = log_dir or tmp_path
+        os.makedirs(log_dir, exist_ok=True)
+        procs = start_nodes(nodes, str(config), str(log_dir), node_env, ros_args, extra_args, cwd=str(tmp_path))
+        started.append(procs)
+        return procs
+
+    yield start
+    for procs in started:
+        stop_nodes(procs)

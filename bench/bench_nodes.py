@@ -22,7 +22,7 @@ from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
-from lcbf_ros.demo import node_environment, start_nodes, stop_nodes
+from lcbf_ros.processes import SUITE, sourced_environment, start_nodes, stop_nodes
 from lcbf_ros.qos import STREAM
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -85,7 +85,7 @@ class Probe:
 
 
 def main():
-    install = os.path.join(ROOT, 'install')
+    env = dict(sourced_environment(os.path.join(ROOT, 'install')), ROS_DOMAIN_ID=str(DOMAIN))
     logs = os.path.join(ROOT, 'out', 'bench_nodes')
     os.makedirs(logs, exist_ok=True)
     config = os.path.join(ROOT, 'config', 'uav3d_sim.yaml')
@@ -94,7 +94,7 @@ def main():
     goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = 27.0, 27.0, 27.0
 
     # Idle machine: the filter and the map alone (no state: it sends hover every tick).
-    procs = start_nodes(install, config, DOMAIN, logs, nodes=('map_server', 'safety_filter'))
+    procs = start_nodes([('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter')], config, logs, env)
     probe = Probe()
     try:
         probe.spin(4.0)
@@ -105,9 +105,9 @@ def main():
         probe.close()
         stop_nodes(procs)
 
-    procs = start_nodes(install, config, DOMAIN, logs)
+    procs = start_nodes(SUITE, config, logs, env)
     procs['relay'] = subprocess.Popen([sys.executable, os.path.join(ROOT, 'bench', 'relay_node.py')],
-                                      env=node_environment(install, DOMAIN), start_new_session=True)
+                                      env=env, start_new_session=True)
     probe = Probe()
     try:
         probe.spin(5.0, goal)               # warm-up: map, first route, caches

@@ -7,6 +7,8 @@
   <maintainer email="dev@lcbf.example.com">lcbf developers</maintainer>
   <license>Apache-2.0</license>
 
+  <buildtool_depend>python3-setuptools</buildtool_depend>
+
   <exec_depend>rclpy</exec_depend>
   <exec_depend>lcbf_core</exec_depend>
   <exec_depend>lcbf_ros</exec_depend>
@@ -15,8 +17,12 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <!-- djitellopy has no rosdep key: pip install djitellopy==2.5.0 (see the README) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
+  <test_depend>mcap-ros2-support</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -1,31 +1,33 @@
-"""The installed executables (make build) as separate processes over DDS."""
+"""The installed executables (make build) as separate processes over DDS, started as a user would:
+the environment of `source install/setup.bash`, a working directory outside the workspace."""
+import json
 import os
+import pathlib
 import signal
 import subprocess
+import sys
 import time
 
 import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
 from visualization_msgs.msg import MarkerArray
 
 from lcbf_core import models
+from lcbf_core.maps import load_map
+from lcbf_core.params import load_config
 from lcbf_ros.commands import input_to_msg
 from lcbf_ros.conversions import state_to_odom
-from lcbf_ros.demo import node_environment, start_nodes, stop_nodes
+from lcbf_ros.processes import SUITE, executable, share_directory, sourced_environment, stop_nodes
 from lcbf_ros.qos import LATCHED, STREAM
 from lcbf_ros.safety_filter_node import STATE_FIELDS, STATUS_CODES
-
-INSTALL = os.path.join(os.path.dirname(__file__), '..', '..', '..', 'install')
-pytestmark = pytest.mark.skipif(not os.path.exists(os.path.join(INSTALL, 'lcbf_ros')),
-                                reason='run `make build` first (make test does)')
-
 
 class Probe:
     """A node on a private context of its own domain, spun by hand."""
@@ -57,8 +59,8 @@ class Probe:
 
 
 @pytest.fixture
-def suite(small_config, domain_id, tmp_path):
-    procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path))
+def suite(small_config, domain_id, launch):
+    procs = launch(small_config)
     probe = Probe(domain_id)
     probe.wait_for_nodes(procs)
     yield procs, probe
@@ -118,18 +120,17 @@ def test_late_subscriber_still_gets_the_map(suite):
     ('map_server', ['-p', 'map_file:=/no/such/map.yaml'], '/no/such/map.yaml'),
     ('sim_plant', ['-p', 'start:=[1.0]'], 'start'),
 ])
-def test_invalid_parameters_and_maps_refuse_to_start(node, args, message, domain_id):
-    exe = os.path.join(INSTALL, 'lcbf_ros', 'lib', 'lcbf_ros', node)
-    result = subprocess.run([exe, '--ros-args', *args], env=node_environment(INSTALL, domain_id),
-                            capture_output=True, text=True, timeout=30)
+def test_invalid_parameters_and_maps_refuse_to_start(node, args, message, node_env, tmp_path):
+    result = subprocess.run([executable('lcbf_ros', node, node_env), '--ros-args', *args], env=node_env,
+                            cwd=tmp_path, capture_output=True, text=True, timeout=30)
     assert result.returncode != 0
     assert message in result.stderr + result.stdout
 
 
-def test_nan_gives_invalid_input_and_the_node_keeps_running(small_config, domain_id, tmp_path):
+def test_nan_gives_invalid_input_and_the_node_keeps_running(small_config, domain_id, launch):
     # a generous state_timeout: this test is about NaN, not about the probe's own publishing jitter
-    procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path), nodes=('map_server', 'safety_filter'),
-                        extra_args={'safety_filter': ['-p', 'state_timeout:=0.5', '-p', 'nominal_timeout:=0.5']})
+    procs = launch(small_config, nodes=[('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter')],
+                   extra_args={'safety_filter': ['-p', 'state_timeout:=0.5', '-p', 'nominal_timeout:=0.5']})
     probe = Probe(domain_id)
     try:
         probe.wait_for_nodes(procs)
@@ -170,8 +171,8 @@ def test_nan_gives_invalid_input_and_the_node_keeps_running(small_config, domain
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
-def test_signals_end_every_node_cleanly(small_config, domain_id, tmp_path, sig):
-    procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path))
+def test_signals_end_every_node_cleanly(small_config, domain_id, launch, sig):
+    procs = launch(small_config)
     probe = Probe(domain_id)
     try:
         probe.wait_for_nodes(procs)     # a signal during the imports would meet Python's default handler
@@ -186,9 +187,9 @@ def test_signals_end_every_node_cleanly(small_config, domain_id, tmp_path, sig):
         stop_nodes(procs)               # nothing left running, whatever happened above
 
 
-def test_reveal_mode_publishes_cubes_as_the_robot_sees_them(small_config, domain_id, tmp_path):
-    procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path), nodes=('map_server',),
-                        extra_args={'map_server': ['-p', 'reveal_radius:=2.0', '-p', 'publish_period:=0.1']})
+def test_reveal_mode_publishes_cubes_as_the_robot_sees_them(small_config, domain_id, launch):
+    procs = launch(small_config, nodes=[('lcbf_ros', 'map_server')],
+                   extra_args={'map_server': ['-p', 'reveal_radius:=2.0', '-p', 'publish_period:=0.1']})
     probe = Probe(domain_id)
     try:
         model = models.get('uav10')
@@ -217,9 +218,9 @@ def test_reveal_mode_publishes_cubes_as_the_robot_sees_them(small_config, domain
         stop_nodes(procs)
 
 
-def test_sim_plant_reset_service(small_config, domain_id, tmp_path):
+def test_sim_plant_reset_service(small_config, domain_id, launch):
     from std_srvs.srv import Trigger
-    procs = start_nodes(INSTALL, str(small_config), domain_id, str(tmp_path), nodes=('sim_plant',))
+    procs = launch(small_config, nodes=[('lcbf_ros', 'sim_plant')])
     probe = Probe(domain_id)
     try:
         model = models.get('uav10')
@@ -243,3 +244,162 @@ def test_sim_plant_reset_service(small_config, domain_id, tmp_path):
     finally:
         probe.close()
         stop_nodes(procs)
+
+
+# --- installed use: share/ configs, namespaces, cmd_vel, sim time, live parameters ---------------
+
+def test_every_node_starts_from_the_installed_share_config(launch, node_env, domain_id):
+    """`ros2 run lcbf_ros <node> --ros-args --params-file $(ros2 pkg prefix --share lcbf_ros)/config/...`
+    from a directory outside the workspace: the installed map (its relative path resolved against the
+    installed file) reaches the filter, which commands at its rate."""
+    config = os.path.join(share_directory('lcbf_ros', node_env), 'config', 'uav3d_sim.yaml')
+    procs = launch(config)
+    probe = Probe(domain_id)
+    try:
+        probe.wait_for_nodes(procs)
+        maps, states = [], []
+        probe.node.create_subscription(MarkerArray, '/map/obstacles', maps.append, LATCHED)
+        probe.node.create_subscription(JointState, '/safety_filter/state', lambda m: states.append(status_of(m)),
+                                       STREAM)
+        assert probe.spin_until(lambda: maps and STATUS_CODES['ok'] in states, 30.0), (len(maps), states[-5:])
+        assert cubes_in(maps[0]) == len(load_map(os.path.join(os.path.dirname(config), 'maps',
+                                                              'uav3d_cluttered_a.yaml')))
+        assert all(p.poll() is None for p in procs.values())
+    finally:
+        probe.close()
+
+
+def test_demo_runs_from_any_directory_with_no_arguments(node_env, tmp_path):
+    """`ros2 run lcbf_ros demo`: the installed default config, outputs under the current directory
+    (cut short here: the whole flight is `make demo`)."""
+    result = subprocess.run([executable('lcbf_ros', 'demo', node_env), '--timeout', '12'], env=node_env,
+                            cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    summary = json.loads((tmp_path / 'out' / 'demo' / 'summary.json').read_text())
+    assert summary['steps'] > 300 and not summary['collided'], result.stderr
+    assert summary['node_exit_codes'] == {'map_server': 0, 'sim_plant': 0, 'safety_filter': 0, 'planner': 0}
+    assert summary['recorded_messages']['/map/obstacles'] == 1
+
+
+def test_merge_install_installs_the_configs_too(tmp_path):
+    root = pathlib.Path(__file__).resolve().parents[3]
+    result = subprocess.run([os.path.join(sys.prefix, 'bin', 'colcon'), 'build', '--merge-install',
+                             '--base-paths', str(root / 'src'), '--build-base', str(tmp_path / 'build'),
+                             '--install-base', str(tmp_path / 'install')], cwd=tmp_path, capture_output=True,
+                            text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    env = sourced_environment(tmp_path / 'install')
+    share = share_directory('lcbf_ros', env)
+    assert share.startswith(str(tmp_path / 'install'))
+    for name in ('uav3d_sim.yaml', 'planar_sim.yaml', 'tello_hw.yaml', 'velocity_sim.yaml'):
+        load_config(os.path.join(share, 'config', name))        # parses, and its map file exists
+    for package, name in SUITE + (('lcbf_ros', 'demo'), ('lcbf_tello', 'tello_bridge'), ('lcbf_tello', 'demo')):
+        assert os.access(executable(package, name, env), os.X_OK)
+
+
+def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch, domain_id, tmp_path):
+    procs = {}
+    for ns in ('uav1', 'uav2'):
+        suite_procs = launch(small_config, ros_args=['-r', f'__ns:=/{ns}'], log_dir=tmp_path / ns)
+        procs.update({f'/{ns}/{name}': p for name, p in suite_procs.items()})
+    probe = Probe(domain_id)
+    try:
+        stamps = {ns: [] for ns in ('uav1', 'uav2')}
+        for ns in stamps:
+            probe.node.create_subscription(Vector3Stamped, f'/{ns}/cmd/safe',
+                                           lambda m, ns=ns: stamps[ns].append(time.monotonic()), STREAM)
+        assert probe.spin_until(lambda: all(len(s) > 50 for s in stamps.values()), 40.0), \
+            {ns: len(s) for ns, s in stamps.items()}
+        for s in stamps.values():
+            s.clear()
+        probe.spin_until(lambda: False, 5.0)
+        rates = {ns: (len(s) - 1) / (s[-1] - s[0]) for ns, s in stamps.items()}
+        print(f'two suites: cmd/safe at {rates}')
+        topics = {name for name, _ in probe.node.get_topic_names_and_types()}
+        assert '/cmd/safe' not in topics and '/odom' not in topics        # everything moved
+        assert {'/uav1/odom', '/uav2/odom', '/uav1/map/obstacles', '/diagnostics'} <= topics
+        assert all(95 <= r <= 105 for r in rates.values()), rates
+        assert all(p.poll() is None for p in procs.values())
+    finally:
+        probe.close()
+
+
+VELOCITY_NODES = [('lcbf_ros', 'map_server'), ('lcbf_ros', 'sim_plant'), ('lcbf_ros', 'safety_filter')]
+
+
+def test_cmd_vel_at_a_wall_stops_short_and_free_space_passes_on_sim_time(node_env, launch, domain_id):
+    """velocity_sim.yaml behind cmd_vel, with sim_plant as the clock at twice real time: a 20 Hz
+    TwistStamped at 1.5 m/s straight at the wall ends with the robot stopped short of it; a command in
+    base_link along free space comes through within 5%."""
+    config = os.path.join(share_directory('lcbf_ros', node_env), 'config', 'velocity_sim.yaml')
+    sim_time = ['-p', 'use_sim_time:=true']
+    procs = launch(config, VELOCITY_NODES, extra_args={
+        'sim_plant': ['-p', 'publish_clock:=true', '-p', 'real_time_factor:=2.0'],
+        'safety_filter': sim_time, 'map_server': sim_time})
+    probe = Probe(domain_id)
+    try:
+        probe.wait_for_nodes(procs)
+        odom, safe, states, collided = [], [], [], []
+        probe.node.create_subscription(Odometry, '/odom', odom.append, STREAM)
+        probe.node.create_subscription(TwistStamped, '/cmd_vel', safe.append, STREAM)
+        probe.node.create_subscription(JointState, '/safety_filter/state', states.append, STREAM)
+        probe.node.create_subscription(Bool, '/sim/collision', lambda m: collided.append(m.data), LATCHED)
+        nominal = probe.node.create_publisher(TwistStamped, '/cmd_vel_nominal', STREAM)
+
+        def command(vx, frame, seconds):
+            msg = TwistStamped()
+            msg.header.frame_id, msg.twist.linear.x = frame, vx
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < seconds:
+                nominal.publish(msg)
+                probe.spin_until(lambda: False, 0.05)          # 20 Hz
+
+        assert probe.spin_until(lambda: states and status_of(states[-1]) == STATUS_CODES['ok'], 30.0)
+        command(1.5, 'map', 5.0)                                # 10 s simulated: 15 m of travel asked for
+        world = load_map(os.path.join(os.path.dirname(config), 'maps', 'velocity_walls.yaml'))
+        p = np.array([[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for m in odom])
+        clearance = world.distance(p) - 0.2
+        speed = abs(odom[-1].twist.twist.linear.x)
+        print(f'cmd_vel at the wall: stopped at x = {p[-1, 0]:.3f} m, speed {speed:.3f} m/s, '
+              f'min clearance {clearance.min():.3f} m')
+        assert not any(collided) and clearance.min() > 0
+        assert p[-1, 0] > 7.0 and speed < 0.05                 # it went, and it stopped short
+        assert max(m.header.stamp.sec for m in states) < 1000   # the filter's clock is the simulated one
+
+        command(-1.0, 'base_link', 2.0)                         # back, away from the wall
+        recent = [m.twist.linear.x for m in safe[-10:]]
+        print(f'free space: cmd_vel {np.round(recent, 3).tolist()} for -1.0 m/s')
+        assert all(abs(v + 1.0) <= 0.05 for v in recent)
+        assert safe[-1].header.frame_id == 'base_link'
+    finally:
+        probe.close()
+
+
+def test_parameters_are_applied_live_or_refused_with_a_reason(small_config, launch, domain_id):
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    procs = launch(small_config, [('lcbf_ros', 'safety_filter')])
+    probe = Probe(domain_id)
+    try:
+        probe.wait_for_nodes(procs)
+        setter = probe.node.create_client(SetParameters, '/safety_filter/set_parameters')
+        getter = probe.node.create_client(GetParameters, '/safety_filter/get_parameters')
+        assert setter.wait_for_service(timeout_sec=10.0) and getter.wait_for_service(timeout_sec=10.0)
+
+        def call(client, request):
+            future = client.call_async(request)
+            assert probe.spin_until(future.done, 10.0)
+            return future.result()
+
+        def set_double(name, value):
+            value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
+            return call(setter, SetParameters.Request(parameters=[Parameter(name=name, value=value)])).results[0]
+
+        ok, out_of_range, read_only = set_double('gamma', 2.5), set_double('gamma', -1.0), set_double('b', 3.0)
+        print(f'ros2 param set: {ok.reason!r} / {out_of_range.reason!r} / {read_only.reason!r}')
+        assert ok.successful
+        assert not out_of_range.successful and 'gamma' in out_of_range.reason
+        assert not read_only.successful and 'read-only' in read_only.reason
+        value = call(getter, GetParameters.Request(names=['gamma', 'b'])).values
+        assert [value[0].double_value, value[1].double_value] == [2.5, 1.5]
+    finally:
+        probe.close()

@@ -18,31 +18,27 @@ from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
 
 from lcbf_ros.commands import input_to_msg
-from lcbf_ros.demo import node_environment, stop_nodes
+from lcbf_ros.processes import executable, stop_nodes
 from lcbf_ros.qos import STREAM
 from lcbf_tello.testhost import EmulatedTello
 
-ROOT = os.path.join(os.path.dirname(__file__), '..', '..', '..')
-INSTALL = os.path.join(ROOT, 'install')
 STARTUP = 20.0          # s: the bridge up and connected (seconds on a loaded machine)
-pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which('ip') is None
-                                or not os.path.exists(os.path.join(INSTALL, 'lcbf_tello')),
-                                reason='needs root, iproute2 and `make build`')
+pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which('ip') is None,
+                                reason='the Tello test host needs root and iproute2')
 
 
 class Rig:
     """Emulator in its namespace, the bridge process, and a probe node."""
 
-    def __init__(self, tmp_path, index, domain_id, emulator_args=(), bridge_args=()):
-        self.tello = EmulatedTello(index, str(tmp_path / 'emulator.log'), *emulator_args, install=INSTALL).start()
-        exe = os.path.join(INSTALL, 'lcbf_tello', 'lib', 'lcbf_tello', 'tello_bridge')
+    def __init__(self, tmp_path, index, env, emulator_args=(), bridge_args=()):
+        self.tello = EmulatedTello(index, str(tmp_path / 'emulator.log'), *emulator_args, env=env).start()
         self.log = open(tmp_path / 'bridge.log', 'w')
         self.bridge = subprocess.Popen(
-            [exe, '--ros-args', '-p', f'tello_host:={self.tello.address}', '-p', 'command_timeout:=1',
-             *bridge_args], env=node_environment(INSTALL, domain_id), stdout=self.log, stderr=subprocess.STDOUT,
-            start_new_session=True)
+            [executable('lcbf_tello', 'tello_bridge', env), '--ros-args', '-p', f'tello_host:={self.tello.address}',
+             '-p', 'command_timeout:=1', *bridge_args], env=env, cwd=tmp_path, stdout=self.log,
+            stderr=subprocess.STDOUT, start_new_session=True)
         self.ctx = Context()
-        rclpy.init(context=self.ctx, domain_id=domain_id)
+        rclpy.init(context=self.ctx, domain_id=int(env['ROS_DOMAIN_ID']))
         self.node = rclpy.create_node('probe', context=self.ctx)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
@@ -85,11 +81,11 @@ class Rig:
 
 
 @pytest.fixture
-def rig_factory(tmp_path, domain_id):
+def rig_factory(tmp_path, domain_id, node_env):
     rigs = []
 
     def make(*emulator_args, bridge_args=()):
-        rig = Rig(tmp_path, domain_id, domain_id, emulator_args, bridge_args)
+        rig = Rig(tmp_path, domain_id, node_env, emulator_args, bridge_args)
         rigs.append(rig)
         return rig
     yield make

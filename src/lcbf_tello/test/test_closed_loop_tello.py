@@ -3,22 +3,21 @@ emulator across the 4 x 4 x 4 m room of Table I(c) (the demo-tello run)."""
 import json
 import os
 import shutil
+import subprocess
 
 import pytest
 
-from lcbf_ros import demo
+from lcbf_ros.processes import executable
 
-ROOT = os.path.join(os.path.dirname(__file__), '..', '..', '..')
-pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which('ip') is None
-                                or not os.path.exists(os.path.join(ROOT, 'install', 'lcbf_tello')),
-                                reason='needs root, iproute2 and `make build`')
+pytestmark = pytest.mark.skipif(os.geteuid() != 0 or shutil.which('ip') is None,
+                                reason='the Tello test host needs root and iproute2')
 
 
-def test_room_crossing_without_collision(tmp_path, domain_id):
-    out = tmp_path / 'demo-tello'
-    code = demo.main(['--tello', '--config', os.path.join(ROOT, 'config', 'tello_hw.yaml'), '--out', str(out),
-                      '--install', os.path.join(ROOT, 'install'), '--timeout', '90', '--domain-id', str(domain_id)])
-    summary = json.loads((out / 'summary.json').read_text())
+def test_room_crossing_without_collision(tmp_path, node_env):
+    # `ros2 run lcbf_tello demo` with no arguments, from outside the workspace: the installed tello_hw.yaml
+    code = subprocess.run([executable('lcbf_tello', 'demo', node_env)], env=node_env, cwd=tmp_path,
+                          timeout=300).returncode
+    summary = json.loads((tmp_path / 'out' / 'demo-tello' / 'summary.json').read_text())
     print(f"tello closed loop: {summary['time_to_goal_s']} s, true min clearance {summary['min_clearance_m']} m, "
           f"h_min {summary['h_min']}")
     assert code == 0

@@ -1,0 +1,49 @@
+# A 12 x 12 x 4 m room split by a wall of 1 m cubes at x = 8-9 m, with a 2 x 2 m door at y = 9-11, z = 0-2
+# (config/velocity_sim.yaml: a velocity-commanded robot behind cmd_vel).
+frame_id: map
+bounds: {min: [0.0, 0.0, 0.0], max: [12.0, 12.0, 4.0]}
+obstacles:
+  - {center: [8.5, 0.5, 0.5], size: 1.0}
+  - {center: [8.5, 0.5, 1.5], size: 1.0}
+  - {center: [8.5, 0.5, 2.5], size: 1.0}
+  - {center: [8.5, 0.5, 3.5], size: 1.0}
+  - {center: [8.5, 1.5, 0.5], size: 1.0}
+  - {center: [8.5, 1.5, 1.5], size: 1.0}
+  - {center: [8.5, 1.5, 2.5], size: 1.0}
+  - {center: [8.5, 1.5, 3.5], size: 1.0}
+  - {center: [8.5, 2.5, 0.5], size: 1.0}
+  - {center: [8.5, 2.5, 1.5], size: 1.0}
+  - {center: [8.5, 2.5, 2.5], size: 1.0}
+  - {center: [8.5, 2.5, 3.5], size: 1.0}
+  - {center: [8.5, 3.5, 0.5], size: 1.0}
+  - {center: [8.5, 3.5, 1.5], size: 1.0}
+  - {center: [8.5, 3.5, 2.5], size: 1.0}
+  - {center: [8.5, 3.5, 3.5], size: 1.0}
+  - {center: [8.5, 4.5, 0.5], size: 1.0}
+  - {center: [8.5, 4.5, 1.5], size: 1.0}
+  - {center: [8.5, 4.5, 2.5], size: 1.0}
+  - {center: [8.5, 4.5, 3.5], size: 1.0}
+  - {center: [8.5, 5.5, 0.5], size: 1.0}
+  - {center: [8.5, 5.5, 1.5], size: 1.0}
+  - {center: [8.5, 5.5, 2.5], size: 1.0}
+  - {center: [8.5, 5.5, 3.5], size: 1.0}
+  - {center: [8.5, 6.5, 0.5], size: 1.0}
+  - {center: [8.5, 6.5, 1.5], size: 1.0}
+  - {center: [8.5, 6.5, 2.5], size: 1.0}
+  - {center: [8.5, 6.5, 3.5], size: 1.0}
+  - {center: [8.5, 7.5, 0.5], size: 1.0}
+  - {center: [8.5, 7.5, 1.5], size: 1.0}
+  - {center: [8.5, 7.5, 2.5], size: 1.0}
+  - {center: [8.5, 7.5, 3.5], size: 1.0}
+  - {center: [8.5, 8.5, 0.5], size: 1.0}
+  - {center: [8.5, 8.5, 1.5], size: 1.0}
+  - {center: [8.5, 8.5, 2.5], size: 1.0}
+  - {center: [8.5, 8.5, 3.5], size: 1.0}
+  - {center: [8.5, 9.5, 2.5], size: 1.0}
+  - {center: [8.5, 9.5, 3.5], size: 1.0}
+  - {center: [8.5, 10.5, 2.5], size: 1.0}
+  - {center: [8.5, 10.5, 3.5], size: 1.0}
+  - {center: [8.5, 11.5, 0.5], size: 1.0}
+  - {center: [8.5, 11.5, 1.5], size: 1.0}
+  - {center: [8.5, 11.5, 2.5], size: 1.0}
+  - {center: [8.5, 11.5, 3.5], size: 1.0}
