@@ -297,9 +297,13 @@ def test_merge_install_installs_the_configs_too(tmp_path):
 
 
 def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch, domain_id, tmp_path):
+    # Eight nodes and the probe on two cores: the planners at 20 Hz (as a velocity source would run)
+    # leave the filters their 100 Hz; at 100 Hz they starved both filters to 92 Hz here.
+    slower_planner = {'planner': ['-p', 'command_period:=0.05'], 'safety_filter': ['-p', 'nominal_timeout:=0.2']}
     procs = {}
     for ns in ('uav1', 'uav2'):
-        suite_procs = launch(small_config, ros_args=['-r', f'__ns:=/{ns}'], log_dir=tmp_path / ns)
+        suite_procs = launch(small_config, ros_args=['-r', f'__ns:=/{ns}'], extra_args=slower_planner,
+                             log_dir=tmp_path / ns)
         procs.update({f'/{ns}/{name}': p for name, p in suite_procs.items()})
     probe = Probe(domain_id)
     try:

@@ -122,6 +122,25 @@ def test_connect_takeoff_rc_stream_and_hover_on_command_loss(rig_factory):
     assert cov[0] > np.array(rig.odom[5].pose.covariance)[0] > 0                   # integrated: it grows
 
 
+
+def test_cmd_vel_in_metres_per_second_becomes_sticks(rig_factory):
+    """cmd_vel (TwistStamped, m/s) beside cmd/safe: the model's gains turn it into sticks (gain_xy 0.8:
+    0.4 m/s north is 0.5 of full stick north, rc a = -50); a frame it cannot place is refused."""
+    from geometry_msgs.msg import TwistStamped
+    rig = rig_factory(bridge_args=('-p', 'model_constants:=[0.8]'))
+    pub = rig.node.create_publisher(TwistStamped, '/cmd_vel', STREAM)
+    assert rig.wait_for_state() and rig.call('takeoff').success
+
+    def send(frame, seconds):
+        msg = TwistStamped()
+        msg.header.frame_id, msg.twist.linear.y = frame, 0.4
+        t0 = time.time()
+        rig.spin(seconds, until=lambda: pub.publish(msg) and False)
+        return [text for _, text in rig.rc_lines(t0 + 0.3)]
+    north = send('map', 1.5)
+    assert north and all(text == 'rc -50 0 0 0' for text in north), north[:5]
+    assert all(text == 'rc 0 0 0 0' for text in send('odom', 1.5))
+
 def test_external_pose_source(rig_factory):
     from geometry_msgs.msg import PoseStamped
     rig = rig_factory(bridge_args=('-p', 'pose_source:=external', '-p', 'pose_topic:=/mocap/tello'))
