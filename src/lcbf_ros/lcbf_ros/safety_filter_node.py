@@ -95,9 +95,10 @@ class SafetyFilterNode(Node):
             self.publish()
 
     def publish(self):
-        now = self.now()
+        clock = self.get_clock().now()
+        now, self.now_stamp = clock.nanoseconds * 1e-9, clock.to_msg()
         self.last_publish = now
-        stamp = self.get_clock().now().to_msg()
+        stamp = self.now_stamp
         if self.filter is None:
             return self.send(self.model.u_eq, stamp, 'no_map', diagnostics.WARN, 'no map yet: hover')
         if self.x is None or now - self.x_time > self.params['state_timeout']:
@@ -123,7 +124,7 @@ class SafetyFilterNode(Node):
         q = np.full(3, np.nan) if out is None else np.r_[out.q, np.full(3 - len(out.q), 0.0)]
         du = float(np.linalg.norm(u - u_nom)) if u_nom is not None else float('nan')
         state = JointState()
-        state.header.stamp = self.get_clock().now().to_msg()
+        state.header.stamp = self.now_stamp
         state.name = STATE_FIELDS
         state.position = [float('nan') if out is None else out.h, *map(float, q), float(STATUS_CODES[status]),
                           solve_ms, du, float(0 if out is None else out.n_candidates)]
@@ -146,7 +147,7 @@ class SafetyFilterNode(Node):
             return
         radii = np.sqrt(2 * D * self.level_set_axes)
         m = Marker()
-        m.header.stamp, m.header.frame_id = self.get_clock().now().to_msg(), self.filter.world.frame_id
+        m.header.stamp, m.header.frame_id = self.now_stamp, self.filter.world.frame_id
         m.ns, m.id, m.type, m.action = 'active_cbf', 0, Marker.SPHERE, Marker.ADD
         m.pose.position.x, m.pose.position.y, m.pose.position.z = map(float, to_enu(self.model.k, out.q)[0])
         m.pose.orientation.w = 1.0
