@@ -51,9 +51,9 @@ class SimPlant(Node):
         self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.reset()
-        # The wall clock drives the simulation, whatever use_sim_time says: it is the clock's source.
-        self.create_timer(1.0 / (self.params['odom_rate'] * self.rate), self.tick,
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # As the clock's source it ticks on the wall clock, whatever use_sim_time says.
+        wall = Clock(clock_type=ClockType.STEADY_TIME) if self.clock_pub is not None else None
+        self.create_timer(1.0 / (self.params['odom_rate'] * self.rate), self.tick, clock=wall)
 
     def reset(self):
         self.x = self.model.equilibrium(np.array(self.params['start']))
