@@ -64,11 +64,11 @@ class CommandPublisher:
     """Publishes a model's input on topic(model, role) in the model's message type."""
 
     def __init__(self, node, model, role, stamped=True, qos=STREAM):
-        self.model, self.velocity, self.stamped = model, model.velocity_commands, stamped
+        self.velocity, self.stamped = model.velocity_commands, stamped
         msg_type = (TwistStamped if stamped else Twist) if self.velocity else Vector3Stamped
         self.pub = node.create_publisher(msg_type, topic(model, role), qos)
 
-    def publish(self, u, stamp, yaw=0.0, body_frame=False, yaw_rate=0.0, frame_id='map'):
+    def publish(self, u, stamp, yaw=0.0, body_frame=False, yaw_rate=0.0):
         if not self.velocity:
             return self.pub.publish(input_to_msg(u, stamp))
         body_frame = body_frame or not self.stamped
@@ -79,7 +79,7 @@ class CommandPublisher:
         if not self.stamped:
             return self.pub.publish(twist)
         msg = TwistStamped(twist=twist)
-        msg.header.stamp, msg.header.frame_id = stamp, 'base_link' if body_frame else frame_id
+        msg.header.stamp, msg.header.frame_id = stamp, 'base_link' if body_frame else 'map'
         self.pub.publish(msg)
 
 

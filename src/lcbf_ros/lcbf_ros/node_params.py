@@ -32,13 +32,14 @@ def _checked(p, value, where):
     return check_value(p, value, where)
 
 
-def declare(node, section, apply=None):
+def declare(node, section, apply=None, validate=None):
     """Declare every parameter of `section` with its description and range; returns the checked values.
 
     Raises ConfigError naming the node and the parameter when a value is out of range or of the wrong type.
     A parameter that is not read-only is applied live: `ros2 param set` is checked as the file is (a bad
     value is refused with the reason, which `ros2 param set` prints), then written into the returned dict,
     which the node reads where it uses the value, and passed to apply(name, value) if given.
+    validate(name, value), if given, checks what only the node knows and raises ValueError to refuse.
     """
     values = {}
     params = {p.name: p for p in SECTIONS[section]}
@@ -56,8 +57,10 @@ def declare(node, section, apply=None):
         for change in changes:
             if change.name in params:
                 try:
-                    _checked(params[change.name], change.value, node.get_name())
-                except ConfigError as e:
+                    value = _checked(params[change.name], change.value, node.get_name())
+                    if validate is not None:
+                        validate(change.name, value)
+                except ValueError as e:          # ConfigError is one
                     return SetParametersResult(successful=False, reason=str(e))
         return SetParametersResult(successful=True)
 

@@ -55,7 +55,9 @@ class PlannerNode(Node):
 
     def on_odom(self, msg):
         if self.planner is not None:
-            self.x, self.x_stamp, self.yaw = odom_to_state(self.model, msg), msg.header.stamp, yaw_of(msg)
+            self.x, self.x_stamp = odom_to_state(self.model, msg), msg.header.stamp
+            if self.model.velocity_commands:      # only a Twist in base_link needs it
+                self.yaw = yaw_of(msg)
 
     def on_goal(self, msg):
         if self.planner is None:

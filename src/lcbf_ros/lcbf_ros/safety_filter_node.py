@@ -80,7 +80,8 @@ class SafetyFilterNode(Node):
 
     def on_odom(self, msg):
         self.x = odom_to_state(self.model, msg)
-        self.yaw = yaw_of(msg)
+        if self.model.velocity_commands:          # only a Twist in base_link needs it
+            self.yaw = yaw_of(msg)
         self.x_time, self.x_stamp = self.now(), msg.header.stamp
         if self.x_time - self.last_publish >= 0.5 * self.period:
             self.publish()

@@ -33,10 +33,9 @@ MAX_CATCH_UP = 0.05      # simulated seconds integrated at most per tick
 class SimPlant(Node):
     def __init__(self, **node_options):
         super().__init__('sim_plant', **node_options)
-        self.params = declare(self, 'sim_plant')
+        self.params = declare(self, 'sim_plant', validate=self.check_parameter)
         self.model = model_from(self.params)
-        if len(self.params['start']) != self.model.k:
-            raise ValueError(f"sim_plant: start needs {self.model.k} coordinates for {self.model.name}")
+        self.check_parameter('start', self.params['start'])
         self.rate = self.params['real_time_factor']
         if self.rate != 1.0 and not self.params['publish_clock']:
             raise ValueError('sim_plant: real_time_factor needs publish_clock: true (the other nodes must '
@@ -54,6 +53,10 @@ class SimPlant(Node):
         # As the clock's source it ticks on the wall clock, whatever use_sim_time says.
         wall = Clock(clock_type=ClockType.STEADY_TIME) if self.clock_pub is not None else None
         self.create_timer(1.0 / (self.params['odom_rate'] * self.rate), self.tick, clock=wall)
+
+    def check_parameter(self, name, value):
+        if name == 'start' and len(value) != self.model.k:
+            raise ValueError(f'sim_plant: start needs {self.model.k} coordinates for {self.model.name}')
 
     def reset(self):
         self.x = self.model.equilibrium(np.array(self.params['start']))

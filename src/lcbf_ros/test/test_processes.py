@@ -381,7 +381,7 @@ def test_cmd_vel_at_a_wall_stops_short_and_free_space_passes_on_sim_time(node_en
 def test_parameters_are_applied_live_or_refused_with_a_reason(small_config, launch, domain_id):
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, SetParameters
-    procs = launch(small_config, [('lcbf_ros', 'safety_filter')])
+    procs = launch(small_config, [('lcbf_ros', 'safety_filter'), ('lcbf_ros', 'sim_plant')])
     probe = Probe(domain_id)
     try:
         probe.wait_for_nodes(procs)
@@ -405,5 +405,12 @@ def test_parameters_are_applied_live_or_refused_with_a_reason(small_config, laun
         assert not read_only.successful and 'read-only' in read_only.reason
         value = call(getter, GetParameters.Request(names=['gamma', 'b'])).values
         assert [value[0].double_value, value[1].double_value] == [2.5, 1.5]
+        # what only the node can check: a 3D plant refuses a 2D start (its ~/reset would fail on it)
+        plant = probe.node.create_client(SetParameters, '/sim_plant/set_parameters')
+        assert plant.wait_for_service(timeout_sec=10.0)
+        start = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[1.0, 2.0])
+        wrong = call(plant, SetParameters.Request(parameters=[Parameter(name='start', value=start)])).results[0]
+        assert not wrong.successful and 'start needs 3 coordinates' in wrong.reason
+        assert all(p.poll() is None for p in procs.values())
     finally:
         probe.close()
