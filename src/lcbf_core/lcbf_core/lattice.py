@@ -24,6 +24,11 @@ class Lattice:
     V(x - Tq) <= b form the ellipsoid (q - q0)'H(q - q0) <= r^2 (46) with
     q0 = H^-1 d and r^2 = 2b - c + d'H^-1 d (45), whose half-extent along
     axis i is sqrt(r^2 (H^-1)_ii).
+
+    Computed as the paper writes it, c - d'H^-1 d cancels two numbers of the size of |x|^2: at a
+    position of 1e12 m, r^2 came out near 2^30 and asked for a 437 GiB box.  With y0 = x - T q0 the
+    same quantities are c - d'H^-1 d = y0'P y0 (T'P y0 = 0) and, eq. (40) expanded about q0,
+    V(x - Tq) = 0.5 y0'P y0 + 0.5 (q - q0)'H(q - q0), which cancel nothing.
     """
 
     def __init__(self, P, T, b, dq):
@@ -34,11 +39,14 @@ class Lattice:
         self.TtP = T.T @ P
 
     def box(self, x):
-        """LatticeBox around the ellipsoid of x (n,), or None when r^2 <= 0 (outside every level set)."""
-        d = self.TtP @ x
-        c = float(x @ self.P @ x)
-        q0 = self.H_inv @ d
-        r2 = 2.0 * self.b - c + float(d @ q0)
+        """LatticeBox around the ellipsoid of x (n,), or None when r^2 <= 0 (outside every level set) or the
+        position is too far out for the lattice."""
+        q0 = self.H_inv @ (self.TtP @ x)
+        if not np.all(np.abs(q0) < self.dq * 2.0 ** 50):
+            return None                                  # beyond ~1e14 m a double cannot resolve the lattice
+        y0 = x - self.T @ q0
+        v0 = float(y0 @ self.P @ y0)                     # = c - d'H^-1 d, the min of 2 V(x - Tq) over q
+        r2 = 2.0 * self.b - v0                           # (45)
         if not r2 > 0.0:
             return None
         half = np.sqrt(r2 * np.diag(self.H_inv))
@@ -46,12 +54,13 @@ class Lattice:
         hi = np.floor((q0 + half) / self.dq).astype(int)
         if np.any(hi < lo):
             return None
-        return LatticeBox(lo, hi, self.values(lo, hi, c, d))
+        return LatticeBox(lo, hi, self.values(lo, hi, q0, v0))
 
-    def values(self, lo, hi, c, d):
-        """V(x - Tq) = 0.5 (c - 2 d'q + q'Hq), eq. (40), on the lattice lo..hi, by broadcasting per axis."""
+    def values(self, lo, hi, q0, v0):
+        """V(x - Tq) = 0.5 v0 + 0.5 (q - q0)'H(q - q0), eq. (40) about q0, on the lattice lo..hi, by
+        broadcasting per axis."""
         k = self.k
-        axes = [np.arange(lo[i], hi[i] + 1) * self.dq for i in range(k)]
+        axes = [np.arange(lo[i], hi[i] + 1) * self.dq - q0[i] for i in range(k)]
 
         def along(i, *dims):        # reshape a 1-D or 2-D term onto the k-D lattice axes `dims`
             shape = [1] * k
@@ -59,9 +68,9 @@ class Lattice:
                 shape[dim] = len(axes[dim])
             return i.reshape(shape)
 
-        V = 0.5 * c
+        V = 0.5 * v0
         for i in range(k):
-            V = V + along((0.5 * self.H[i, i] * axes[i] - d[i]) * axes[i], i)
+            V = V + along(0.5 * self.H[i, i] * axes[i] ** 2, i)
         for i in range(k):
             for j in range(i + 1, k):
                 V = V + along(self.H[i, j] * np.multiply.outer(axes[i], axes[j]), i, j)

@@ -120,3 +120,37 @@ def test_cost_per_point_independent_of_map_size(uav, random_world):
     assert len(near_small) == len(near_large)
     np.testing.assert_allclose(DCache(small, M, 1.5, 1e-3, 0.2, 0.2).compute(q),
                                DCache(large, M, 1.5, 1e-3, 0.2, 0.2).compute(q))
+
+
+@pytest.mark.parametrize('far', [1e6, -1e9, 1e12])
+def test_far_states_give_the_same_small_box(uav, far):
+    """App. B's r^2 = 2b - c + d'H^-1 d cancels two numbers of the size of |x|^2: at 1e12 m it once asked
+    for a 437 GiB box.  Far from the origin the box and the candidates are those of a state near it."""
+    model, P = uav
+    empty = CubeWorld(np.zeros((0, 3)), np.zeros(0))
+    near = model.equilibrium([0.3, -0.2, 0.1])
+    near[1], near[5] = 0.4, -0.3
+    shift = np.round(far / 0.2) * 0.2
+    x_far = near + model.T @ np.full(3, shift)
+    counts = []
+    for x in (near, x_far):
+        filt = LyapunovCBFFilter(model, P, empty)
+        box = filt.lattice.box(x)
+        out = filt.step(0.0, x, model.u_eq)
+        assert out.status == 'ok'
+        counts.append((box.values.size, out.n_candidates))
+        np.testing.assert_allclose(box.values.min(), min(filt.lattice.V_at(x, q) for q in [out.q]), atol=1e-3)
+    (size_near, n_near), (size_far, n_far) = counts
+    assert abs(size_far - size_near) <= 0.05 * size_near and abs(n_far - n_near) <= 0.05 * n_near, counts
+
+
+@pytest.mark.parametrize('far', [1e15, -1e100, 1e300, -1.7e308])
+def test_absurd_but_finite_states_never_raise(uav, far):
+    """Past 1e15 m a double cannot resolve the 0.2 m lattice; the step still returns a bounded input."""
+    model, P = uav
+    filt = LyapunovCBFFilter(model, P, CubeWorld([[2.0, 0, 0]], [1.0]))
+    x = model.equilibrium(np.full(3, far))
+    out = filt.step(0.0, x, model.u_eq)
+    assert np.all(np.isfinite(out.u)) and np.all(out.u >= model.u_min) and np.all(out.u <= model.u_max)
+    box = filt.lattice.box(x)
+    assert box is None or box.values.size < 10 ** 6
