@@ -96,6 +96,8 @@ SECTIONS = {
         Param('noise', 0.0, 'std. dev. of the noise added to every state component on /odom', 0.0, 10.0),
         Param('delay', 0.0, 'age of the state published on odom (s)', 0.0, 1.0),
         RADIUS,
+        Param('cmd_timeout', 0.1, 'a command older than this is not obeyed: hover (the equilibrium input), as an '
+              "autopilot's command timeout does (s)", 1e-3, 10.0),
         Param('publish_clock', False, 'publish simulated time on /clock (run the other nodes with use_sim_time)',
               read_only=True),
         Param('real_time_factor', 1.0, 'simulated seconds per wall-clock second (with publish_clock)', 0.01, 100.0,

@@ -20,12 +20,17 @@ class OccupancyGrid:
     """Cells of edge `cell` over the world bounds; a cell is blocked when its centre lies in a cube
     inflated by `inflation` (the robot radius) on every side."""
 
+    MAX_CELLS = 1e8          # 100 MB of cells: beyond this, bounds are refused rather than allocated
+
     def __init__(self, world, cell, inflation):
         if world.bounds is None:
             raise ValueError('the planner needs a world with bounds')
         self.origin, top = world.bounds
         self.cell = float(cell)
         self.shape = tuple(int(n) for n in np.maximum(np.floor((top - self.origin) / self.cell), 1))
+        if np.prod(self.shape, dtype=float) > self.MAX_CELLS:
+            raise ValueError(f'the bounds {self.origin.tolist()} .. {top.tolist()} need {self.shape} cells of '
+                             f'{self.cell} m, more than {self.MAX_CELLS:.0e}')
         self.blocked = np.zeros(self.shape, bool)
         for c, s in zip(world.centers, world.sizes):
             half = s / 2 + inflation

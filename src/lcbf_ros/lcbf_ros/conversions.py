@@ -91,10 +91,22 @@ def state_to_odom(model, x, stamp, frame_id='map', child_frame_id='base_link'):
     return msg
 
 
+def unit_quaternion(q):
+    """q normalised; None when it has no direction (zero, NaN or Inf)."""
+    norm = math.sqrt(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z)
+    if not (math.isfinite(norm) and norm > 1e-9):
+        return None
+    return Quaternion(w=q.w / norm, x=q.x / norm, y=q.y / norm, z=q.z / norm)
+
+
 def odom_to_state(model, msg):
-    """The model's state (n,) from an Odometry message (NaN passes through for the filter to reject)."""
+    """The model's state (n,) from an Odometry message.  NaN passes through for the filter to reject,
+    and an orientation with no direction (a zero quaternion, say) makes the whole state NaN."""
     pose, twist = msg.pose.pose, msg.twist.twist
-    roll, pitch, _ = rpy_from_quaternion(pose.orientation)
+    q = unit_quaternion(pose.orientation)
+    if q is None:
+        return np.full(model.n, np.nan)
+    roll, pitch, _ = rpy_from_quaternion(q)
     p = np.array([pose.position.x, pose.position.y, pose.position.z])
     v = rotation(roll, pitch) @ np.array([twist.linear.x, twist.linear.y, twist.linear.z])
     w = np.array([twist.angular.x, twist.angular.y, twist.angular.z])
@@ -102,8 +114,9 @@ def odom_to_state(model, msg):
 
 
 def yaw_of(msg):
-    """The yaw (rad, ENU) of an Odometry message's orientation."""
-    return rpy_from_quaternion(msg.pose.pose.orientation)[2]
+    """The yaw (rad, ENU) of an Odometry message's orientation (0 for one with no direction)."""
+    q = unit_quaternion(msg.pose.pose.orientation)
+    return 0.0 if q is None else rpy_from_quaternion(q)[2]
 
 
 def to_enu(k, positions):
@@ -145,11 +158,13 @@ def world_to_markers(world, stamp):
     return msg
 
 
-def markers_to_world(k, msg):
-    """CubeWorld from a map MarkerArray; ValueError when it holds no usable map."""
-    centers, sizes, bounds, frame = [], [], None, 'map'
+def markers_to_world(k, msg, frame_id='map'):
+    """CubeWorld from a map MarkerArray; ValueError naming the problem when it holds no usable map
+    (another frame, non-finite or non-positive sizes, bad bounds).  Markers of other types are ignored."""
+    centers, sizes, bounds = [], [], None
     for m in msg.markers:
-        frame = m.header.frame_id or frame
+        if m.header.frame_id not in ('', frame_id):
+            raise ValueError(f'marker {m.ns}/{m.id} is in frame {m.header.frame_id!r}, not {frame_id!r}')
         if m.ns == 'obstacles' and m.type == Marker.CUBE_LIST:
             for p in m.points:
                 centers.append(from_enu(k, [p.x, p.y, p.z])[0])
@@ -157,8 +172,20 @@ def markers_to_world(k, msg):
         elif m.ns == 'bounds' and m.type == Marker.CUBE:
             c = np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
             e = np.array([m.scale.x, m.scale.y, m.scale.z]) / 2
+            if not (np.all(np.isfinite(c)) and np.all(np.isfinite(e)) and np.all(e > 0)):
+                raise ValueError(f'bounds marker with centre {c.tolist()} and half-extents {e.tolist()}')
             bounds = (from_enu(k, c - e)[0], from_enu(k, c + e)[0])
-    return CubeWorld(np.array(centers).reshape(-1, k), np.array(sizes), bounds=bounds, frame_id=frame)
+    return CubeWorld(np.array(centers).reshape(-1, k), np.array(sizes), bounds=bounds, frame_id=frame_id)
+
+
+def receive_map(log, k, msg, use):
+    """use(world) for a usable map message; otherwise log.error (a diagnostics.Throttle: each kind at most
+    once a second) and the node keeps its last good map.  use may raise ValueError too (a planner needs
+    bounds, say)."""
+    try:
+        use(markers_to_world(k, msg))
+    except ValueError as e:
+        log.error(f'map/obstacles refused, keeping the last good map: {e}')
 
 
 def route_to_path(k, points, stamp, frame_id='map'):

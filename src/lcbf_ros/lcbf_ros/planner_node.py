@@ -16,7 +16,7 @@ from visualization_msgs.msg import MarkerArray
 from lcbf_core.factory import make_planner, model_from
 
 from . import commands, diagnostics
-from .conversions import from_enu, markers_to_world, odom_to_state, route_to_path, yaw_of
+from .conversions import from_enu, odom_to_state, receive_map, route_to_path, yaw_of
 from .node_params import declare, spin_node
 from .qos import LATCHED, STREAM
 
@@ -28,6 +28,7 @@ class PlannerNode(Node):
         self.model = model_from(self.params)
         self.k = self.model.k
         self.planner = None
+        self.world = None
         self.goal = None
         self.x = None
         self.x_stamp = None
@@ -35,17 +36,25 @@ class PlannerNode(Node):
         self.cmd_pub = commands.CommandPublisher(self, self.model, 'nominal', self.params['enable_stamped_cmd_vel'])
         self.path_pub = self.create_publisher(Path, 'planner/path', LATCHED)
         self.diag = diagnostics.Reporter(self)
+        self.throttle = diagnostics.Throttle(self)
         self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED)
         self.create_subscription(Odometry, 'odom', self.on_odom, STREAM)
         self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, STREAM)
         self.create_timer(self.params['command_period'], self.on_timer)
 
     def on_map(self, msg):
-        world = markers_to_world(self.k, msg)
+        receive_map(self.throttle, self.k, msg, self.use_map)
+
+    def use_map(self, world):
         if self.planner is None:
             self.planner = make_planner({'planner': self.params}, world)
         else:
             self.planner.set_world(world)
+        self.world = world
+        if self.goal is not None and self.goal_problem(self.goal):
+            self.get_logger().error(f'goal {self.goal.tolist()} dropped with the new map: '
+                                    f'{self.goal_problem(self.goal)}')
+            self.goal = None
         if self.goal is not None:
             self.planner.set_goal(self.goal)
 
@@ -59,11 +68,31 @@ class PlannerNode(Node):
             if self.model.velocity_commands:      # only a Twist in base_link needs it
                 self.yaw = yaw_of(msg)
 
+    def goal_problem(self, goal):
+        """Why `goal` cannot be flown to, or None."""
+        if not np.all(np.isfinite(goal)):
+            return 'not finite'
+        if self.world is None:
+            return None
+        lo, hi = self.world.bounds
+        if np.any(goal < lo) or np.any(goal > hi):
+            return f'outside the map bounds {lo.tolist()} .. {hi.tolist()}'
+        if len(self.world) and self.world.distance(goal[None])[0] <= self.params['robot_radius']:
+            return 'inside an obstacle (inflated by the robot radius)'
+        return None
+
     def on_goal(self, msg):
+        p = msg.pose.position
+        goal = from_enu(self.k, [p.x, p.y, p.z])[0]
+        problem = self.goal_problem(goal)
+        if msg.header.frame_id not in ('', 'map'):
+            problem = f"in frame {msg.header.frame_id!r}, not 'map'"
+        if problem:
+            kept = 'none' if self.goal is None else self.goal.tolist()
+            return self.throttle.warning(f'goal {goal.tolist()} refused: {problem}; keeping goal {kept}')
         if self.planner is None:
             self.get_logger().warning('goal received before the map; keeping it for later')
-        p = msg.pose.position
-        self.goal = from_enu(self.k, [p.x, p.y, p.z])[0]
+        self.goal = goal
         if self.planner is not None:
             self.planner.set_goal(self.goal)
         self.get_logger().info(f'goal {np.round(self.goal, 3).tolist()}')

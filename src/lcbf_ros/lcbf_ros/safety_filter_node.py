@@ -26,7 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from lcbf_core.factory import make_filter, model_and_clf
 
 from . import commands, diagnostics
-from .conversions import markers_to_world, odom_to_state, to_enu, yaw_of
+from .conversions import odom_to_state, receive_map, to_enu, yaw_of
 from .node_params import declare, spin_node
 from .qos import LATCHED, STREAM
 
@@ -47,6 +47,7 @@ class SafetyFilterNode(Node):
         self.yaw = 0.0
         self.nominal = self.u_nom_time = None
         self.last_publish = -np.inf
+        self.published_since_tick = False
         self.ticks = 0
         self.tick_times = collections.deque(maxlen=1001)     # for the timer's period jitter
         stamped = self.params['enable_stamped_cmd_vel']
@@ -54,6 +55,7 @@ class SafetyFilterNode(Node):
         self.state_pub = self.create_publisher(JointState, 'safety_filter/state', STREAM)
         self.marker_pub = self.create_publisher(MarkerArray, 'safety_filter/level_set', STREAM)
         self.diag = diagnostics.Reporter(self)
+        self.throttle = diagnostics.Throttle(self)
         self.create_subscription(Odometry, 'odom', self.on_odom, STREAM)
         commands.subscribe(self, self.model, 'nominal', self.on_nominal, stamped, lambda: self.yaw)
         self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED)
@@ -61,7 +63,9 @@ class SafetyFilterNode(Node):
         self.create_timer(self.period, self.on_timer)
 
     def on_map(self, msg):
-        world = markers_to_world(self.model.k, msg)
+        receive_map(self.throttle, self.model.k, msg, self.use_map)
+
+    def use_map(self, world):
         if self.filter is None:
             self.filter = make_filter({'safety_filter': self.params}, world)
             self.level_set_axes = np.diag(np.linalg.inv(self.filter.M))      # for the level-set marker
@@ -90,21 +94,26 @@ class SafetyFilterNode(Node):
         self.nominal, self.u_nom_time = command, self.now()
 
     def on_timer(self):
+        """A command for every period in which no odom brought one: the rate holds when odom stops."""
         self.ticks += 1
         self.tick_times.append(time.monotonic())
-        if self.now() - self.last_publish >= 1.2 * self.period:
+        if not self.published_since_tick:
             self.publish()
+        self.published_since_tick = False
 
     def publish(self):
         clock = self.get_clock().now()
         now, self.now_stamp = clock.nanoseconds * 1e-9, clock.to_msg()
-        self.last_publish = now
+        self.last_publish, self.published_since_tick = now, True
         stamp = self.now_stamp
         if self.filter is None:
             return self.send(self.model.u_eq, stamp, 'no_map', diagnostics.WARN, 'no map yet: hover')
         if self.x is None or now - self.x_time > self.params['state_timeout']:
-            age = 'no state' if self.x is None else f'state {1e3 * (now - self.x_time):.0f} ms old'
-            return self.send(self.model.u_eq, stamp, 'stale_state', diagnostics.ERROR, f'{age}: hover')
+            # The age goes in the values, not the message: the log says it once, not at 100 Hz.
+            message = 'no state: hover' if self.x is None else \
+                f"state older than state_timeout ({self.params['state_timeout']} s): hover"
+            age = float('nan') if self.x is None else now - self.x_time
+            return self.send(self.model.u_eq, stamp, 'stale_state', diagnostics.ERROR, message, state_age_s=age)
         timeout = commands.nominal_timeout(self.model, self.params['nominal_timeout'])
         nominal_fresh = self.nominal is not None and now - self.u_nom_time <= timeout
         u_nom = self.nominal.u if nominal_fresh else self.model.u_eq
@@ -118,7 +127,8 @@ class SafetyFilterNode(Node):
         if self.ticks % 10 == 0:
             self.publish_level_set(out)
 
-    def send(self, u, stamp, status, level, message, out=None, u_nom=None, solve_ms=0.0, nominal=None):
+    def send(self, u, stamp, status, level, message, out=None, u_nom=None, solve_ms=0.0, nominal=None,
+             state_age_s=None):
         """nominal: the fresh nominal Command, whose frame and yaw rate the command keeps."""
         self.cmd_pub.publish(u, stamp, self.yaw, nominal is not None and nominal.body_frame,
                              0.0 if nominal is None else nominal.yaw_rate)
@@ -131,7 +141,7 @@ class SafetyFilterNode(Node):
                           solve_ms, du, float(0 if out is None else out.n_candidates)]
         self.state_pub.publish(state)
         h = state.position[0]
-        self.diag.report(level, message, lambda: {'status': status, 'h': h,
+        self.diag.report(level, message, lambda: {'status': status, 'h': h, 'state_age_s': state_age_s,
                                                   'timer_jitter_p99_ms': self.timer_jitter_p99_ms()})
 
     def timer_jitter_p99_ms(self):

@@ -1,6 +1,6 @@
 """sim_plant: the simulated robot. Integrates the full nonlinear model with RK4 at integration_step
 (1 ms), holding the last safe command (cmd/safe, or cmd_vel for a velocity model; hover before the
-first), publishes odom at odom_rate and sim/collision (latched) against the cubes of map/obstacles
+first, and once it is older than cmd_timeout, as an autopilot's own command timeout), publishes odom at odom_rate and sim/collision (latched) against the cubes of map/obstacles
 inflated by the robot radius.  ~/reset (std_srvs/Trigger) puts it back at the start.
 
 With publish_clock it is the graph's clock: simulated time starts at 0, runs real_time_factor times
@@ -22,8 +22,8 @@ from visualization_msgs.msg import MarkerArray
 from lcbf_core.factory import model_from
 from lcbf_core.sim import rk4_step
 
-from . import commands
-from .conversions import markers_to_world, state_to_odom
+from . import commands, diagnostics
+from .conversions import receive_map, state_to_odom
 from .node_params import declare, spin_node
 from .qos import CLOCK, LATCHED, STREAM
 
@@ -41,6 +41,7 @@ class SimPlant(Node):
             raise ValueError('sim_plant: real_time_factor needs publish_clock: true (the other nodes must '
                              'run on the simulated clock)')
         self.rng = np.random.default_rng(0)
+        self.throttle = diagnostics.Throttle(self)
         self.world = None
         self.sim_time = 0.0
         self.clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK) if self.params['publish_clock'] else None
@@ -61,6 +62,7 @@ class SimPlant(Node):
     def reset(self):
         self.x = self.model.equilibrium(np.array(self.params['start']))
         self.u = self.model.u_eq.copy()
+        self.u_time = -np.inf
         self.collided = False
         self.last_wall = time.monotonic()
         self.history = collections.deque()         # (simulated time, state) for the delay
@@ -74,11 +76,12 @@ class SimPlant(Node):
     def on_command(self, command):
         if np.all(np.isfinite(command.u)):
             self.u = np.clip(command.u, self.model.u_min, self.model.u_max)
+            self.u_time = self.now().nanoseconds * 1e-9
         else:
             self.get_logger().warning('non-finite command ignored; holding the last one', throttle_duration_sec=1.0)
 
     def on_map(self, msg):
-        self.world = markers_to_world(self.model.k, msg)
+        receive_map(self.throttle, self.model.k, msg, lambda world: setattr(self, 'world', world))
 
     def now(self):
         """The stamp for what is published now: simulated time with publish_clock, else the node's clock."""
@@ -99,8 +102,14 @@ class SimPlant(Node):
             self.last_wall = wall - steps * dt / self.rate
         self.last_wall += steps * dt / self.rate
         pos = list(self.model.position_index)
+        u = self.u
+        if self.now().nanoseconds * 1e-9 - self.u_time > self.params['cmd_timeout']:
+            u = self.model.u_eq
+            if np.isfinite(self.u_time):
+                self.get_logger().warning(f"no command for over cmd_timeout ({self.params['cmd_timeout']} s): "
+                                          'hover', throttle_duration_sec=1.0)
         for _ in range(steps):
-            self.x = rk4_step(self.model, self.x, self.u, dt)
+            self.x = rk4_step(self.model, self.x, u, dt)
             if self.world is not None and not self.collided:
                 gap = self.world.distance(self.x[pos], max_range=1.0 + self.params['robot_radius'])[0]
                 if gap <= self.params['robot_radius']:

@@ -71,3 +71,16 @@ def test_map_round_trip(k):
     assert sorted(back.keys()) == sorted(world.keys())
     np.testing.assert_allclose(back.bounds[0], world.bounds[0])
     np.testing.assert_allclose(back.bounds[1], world.bounds[1])
+
+
+def test_odometry_orientation_is_normalised_or_refused():
+    model = models.get('uav10')
+    x = model.equilibrium([1.0, 2.0, 3.0])
+    x[2], x[6] = 0.05, -0.03
+    msg = state_to_odom(model, x, Time())
+    q = msg.pose.pose.orientation
+    q.w, q.x, q.y, q.z = 3 * q.w, 3 * q.x, 3 * q.y, 3 * q.z         # not unit: the same rotation
+    np.testing.assert_allclose(odom_to_state(model, msg), x, atol=1e-12)
+    for w, v in ((0.0, 0.0), (math.nan, 0.0), (math.inf, 1.0)):
+        q.w, q.x, q.y, q.z = w, v, v, v
+        assert np.all(np.isnan(odom_to_state(model, msg)))

@@ -1,5 +1,6 @@
 """The installed executables (make build) as separate processes over DDS, started as a user would:
 the environment of `source install/setup.bash`, a working directory outside the workspace."""
+import collections
 import json
 import os
 import pathlib
@@ -12,8 +13,8 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import TwistStamped, Vector3Stamped
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry, Path
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
@@ -24,6 +25,7 @@ from lcbf_core import models
 from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
 from lcbf_ros.commands import input_to_msg
+from lcbf_ros.diagnostics import kind_of
 from lcbf_ros.conversions import state_to_odom
 from lcbf_ros.processes import SUITE, executable, share_directory, sourced_environment, stop_nodes
 from lcbf_ros.qos import LATCHED, STREAM
@@ -77,7 +79,7 @@ def status_of(msg):
     return int(dict(zip(STATE_FIELDS, msg.position))['status_code'])
 
 
-def test_cmd_safe_rate_and_fallback_when_the_plant_dies(suite):
+def test_cmd_safe_rate_and_fallback_when_the_plant_dies(suite, tmp_path):
     procs, probe = suite
     stamps, states, diags = [], [], []
     probe.node.create_subscription(Vector3Stamped, '/cmd/safe', lambda m: stamps.append(time.monotonic()), STREAM)
@@ -100,6 +102,14 @@ def test_cmd_safe_rate_and_fallback_when_the_plant_dies(suite):
     assert fallback - killed <= 0.100
     assert probe.spin_until(lambda: any(t > killed and n == 'safety_filter' and lvl == DiagnosticStatus.ERROR
                                         for t, n, lvl, _ in diags), 1.0)
+    # With no state the timer alone keeps the rate (it used to fall to exactly 50 Hz), and the log
+    # says it once instead of with every command.
+    stamps.clear()
+    probe.spin_until(lambda: False, 3.0)
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    stale_lines = (tmp_path / 'safety_filter.log').read_text().count('state older than')
+    print(f'without state: /cmd/safe at {rate:.1f} Hz, {stale_lines} stale-state log lines')
+    assert 95 <= rate <= 105 and stale_lines <= 2
     procs['sim_plant'].wait()
     del procs['sim_plant']          # killed on purpose: its exit code is not a clean one
 
@@ -414,3 +424,65 @@ def test_parameters_are_applied_live_or_refused_with_a_reason(small_config, laun
         assert all(p.poll() is None for p in procs.values())
     finally:
         probe.close()
+
+
+def test_bad_maps_and_goals_are_refused_and_the_last_good_ones_kept(suite, tmp_path):
+    """Malformed map messages (negative and NaN sizes, NaN points, another frame, bounds no grid can hold)
+    and goals (NaN, outside the bounds, inside a cube): each node refuses them with a reason, at most once a
+    second, keeps its last good map, and the filter keeps commanding, finite, at its rate."""
+    from geometry_msgs.msg import PoseStamped
+    from visualization_msgs.msg import Marker
+    procs, probe = suite
+    states, commands = [], []
+    probe.node.create_subscription(JointState, '/safety_filter/state', lambda m: states.append(status_of(m)), STREAM)
+    probe.node.create_subscription(Vector3Stamped, '/cmd/safe', lambda m: commands.append(
+        (time.monotonic(), [m.vector.x, m.vector.y, m.vector.z])), STREAM)
+    assert probe.spin_until(lambda: states and states[-1] == STATUS_CODES['ok'], 20), 'filter never ran'
+    map_pub = probe.node.create_publisher(MarkerArray, '/map/obstacles', LATCHED)
+    goal_pub = probe.node.create_publisher(PoseStamped, '/goal_pose', STREAM)
+
+    def cubes(size, point, frame='map', bounds_scale=10.0):
+        m = Marker(ns='obstacles', id=0, type=Marker.CUBE_LIST)
+        m.header.frame_id = frame
+        m.scale.x = m.scale.y = m.scale.z = size
+        m.points = [Point(x=point[0], y=point[1], z=point[2])]
+        b = Marker(ns='bounds', id=0, type=Marker.CUBE)
+        b.header.frame_id = frame
+        b.pose.position.x = b.pose.position.y = b.pose.position.z = bounds_scale / 2
+        b.scale.x = b.scale.y = b.scale.z = bounds_scale
+        other = Marker(ns='obstacles', id=1, type=Marker.SPHERE)      # another type: ignored, not refused
+        return MarkerArray(markers=[m, b, other])
+
+    def goal(x, y, z):
+        msg = PoseStamped()
+        msg.header.frame_id = 'map'
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = x, y, z
+        return msg
+
+    t0 = time.monotonic()
+    for _ in range(3):                                  # each kind several times: logged at most once a second
+        for bad in (cubes(-2.0, (5, 5, 5)), cubes(float('nan'), (5, 5, 5)), cubes(2.0, (float('nan'), 5, 5)),
+                    cubes(2.0, (5, 5, 5), frame='odom'), cubes(2.0, (5, 5, 5), bounds_scale=1e7)):
+            map_pub.publish(bad)
+            probe.spin_until(lambda: False, 0.1)
+        for bad in (goal(float('nan'), 1.0, 1.0), goal(50.0, 5.0, 5.0), goal(5.0, 5.0, 5.0)):
+            goal_pub.publish(bad)
+            probe.spin_until(lambda: False, 0.1)
+    elapsed = time.monotonic() - t0
+    probe.spin_until(lambda: False, 1.0)
+    assert all(p.poll() is None for p in procs.values()), {n: p.poll() for n, p in procs.items()}
+    recent = [u for t, u in commands if t >= t0]
+    rate = len(recent) / (time.monotonic() - t0)
+    assert np.all(np.isfinite(recent)) and 95 <= rate <= 105, rate
+    assert states[-1] == STATUS_CODES['ok'] and STATUS_CODES['no_map'] not in states[-100:]
+    logs = {name: (tmp_path / f'{name}.log').read_text() for name in ('planner', 'safety_filter', 'sim_plant')}
+    for name, text in logs.items():
+        kinds = collections.Counter(kind_of(line.split(']: ', 1)[1]) for line in text.splitlines() if 'refused' in line)
+        print(f'{name}: refusals logged in {elapsed:.1f} s: {dict(kinds)}')
+        assert kinds and max(kinds.values()) <= int(elapsed) + 1, (name, kinds)      # each kind once a second
+    for reason in ('not finite', 'outside the map bounds', 'inside an obstacle'):
+        assert reason in logs['planner'], reason
+    # the planner still takes a good goal, on the map it kept
+    paths = []
+    probe.node.create_subscription(Path, '/planner/path', paths.append, LATCHED)
+    assert probe.spin_until(lambda: goal_pub.publish(goal(8.5, 8.5, 8.5)) or paths, 10.0)

@@ -157,8 +157,9 @@ class TelloBridge(Node):
                 self.land_async()
         since = now - (self.last_state_time if self.last_state_time is not None else self.started)
         if since > self.params['link_timeout']:
-            self.diag.report(diagnostics.ERROR, f'link lost: no state packet for {since:.1f} s',
-                             {'link': 'lost', 'host': self.params['tello_host']})
+            # How long goes in the values: a message that changed with it was logged at 10 Hz.
+            self.diag.report(diagnostics.ERROR, f"link lost: no state packet for over {self.params['link_timeout']} s",
+                             {'link': 'lost', 'host': self.params['tello_host'], 'since_s': round(since, 1)})
             if now - self.last_connect_try > 1.0 and (self.pending_connect is None or self.pending_connect.done()):
                 self.connect()
         elif self.telemetry is not None:

@@ -32,7 +32,8 @@ class Rig:
 
     def __init__(self, tmp_path, index, env, emulator_args=(), bridge_args=()):
         self.tello = EmulatedTello(index, str(tmp_path / 'emulator.log'), *emulator_args, env=env).start()
-        self.log = open(tmp_path / 'bridge.log', 'w')
+        self.log_path = tmp_path / 'bridge.log'
+        self.log = open(self.log_path, 'w')
         self.bridge = subprocess.Popen(
             [executable('lcbf_tello', 'tello_bridge', env), '--ros-args', '-p', f'tello_host:={self.tello.address}',
              '-p', 'command_timeout:=1', *bridge_args], env=env, cwd=tmp_path, stdout=self.log,
@@ -68,6 +69,10 @@ class Rig:
         self.spin(timeout, until=future.done)
         assert future.done(), f'{service} did not answer within {timeout} s'
         return future.result()
+
+    def log_text(self):
+        self.log.flush()
+        return (self.log_path).read_text()
 
     def rc_lines(self, since=0.0):
         return [(t, text) for t, text in self.tello.received() if text.startswith('rc ') and t >= since]
@@ -174,6 +179,10 @@ def test_link_loss_is_reported(rig_factory):
     killed = time.time()
     assert rig.spin(3.0, until=lambda: any(t > killed and lvl == DiagnosticStatus.ERROR and 'link lost' in msg
                                            for t, lvl, msg in rig.diags))
+    rig.spin(2.0)
+    lost_lines = rig.log_text().count('link lost')
+    print(f'"link lost" logged {lost_lines} times in over 2 s without the link')
+    assert 1 <= lost_lines <= 2                    # once, and again at most on the 1 s diagnostic refresh
     rig.tello.run_emulator()                       # it comes back: the bridge reconnects
     assert rig.spin(6.0, until=lambda: any(t > killed + 0.5 and lvl == DiagnosticStatus.OK
                                            for t, lvl, msg in rig.diags))
