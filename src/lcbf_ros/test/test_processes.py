@@ -486,3 +486,78 @@ def test_bad_maps_and_goals_are_refused_and_the_last_good_ones_kept(suite, tmp_p
     paths = []
     probe.node.create_subscription(Path, '/planner/path', paths.append, LATCHED)
     assert probe.spin_until(lambda: goal_pub.publish(goal(8.5, 8.5, 8.5)) or paths, 10.0)
+
+
+def test_nodes_killed_mid_flight_are_survived_and_restarted_ones_taken_up(small_config, launch, domain_id,
+                                                                         tmp_path):
+    """SIGKILL in closed loop: the planner (the filter filters hover and says so; a restarted planner flies
+    on once it has the goal again, as the demo re-sends it), the map server (the filter keeps its latched
+    map; a restarted server's map is taken up), the filter (sim_plant stops obeying its last command after
+    cmd_timeout and hovers; a restarted filter takes over).  The flight still ends at the goal, unhurt."""
+    from geometry_msgs.msg import PoseStamped
+    procs = launch(small_config)
+    probe = Probe(domain_id)
+    try:
+        probe.wait_for_nodes(procs)
+        odom, states, diags, paths, collided = [], [], [], [], []
+        probe.node.create_subscription(Odometry, '/odom', odom.append, STREAM)
+        probe.node.create_subscription(JointState, '/safety_filter/state',
+                                       lambda m: states.append((time.monotonic(), status_of(m))), STREAM)
+        probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: diags.append(
+            (time.monotonic(), m.status[0].name, m.status[0].message)), 10)
+        probe.node.create_subscription(Path, '/planner/path', lambda m: paths.append(time.monotonic()), LATCHED)
+        probe.node.create_subscription(Bool, '/sim/collision', lambda m: collided.append(m.data), LATCHED)
+        goal_pub = probe.node.create_publisher(PoseStamped, '/goal_pose', STREAM)
+        goal = PoseStamped()
+        goal.header.frame_id = 'map'
+        goal.pose.position.x = goal.pose.position.y = goal.pose.position.z = 8.5
+
+        def send_goal_until_routed(since, timeout=20.0):
+            return probe.spin_until(lambda: goal_pub.publish(goal) or any(t > since for t in paths), timeout)
+
+        def kill(name):
+            procs[name].send_signal(signal.SIGKILL)
+            procs[name].wait()
+            return time.monotonic()
+
+        def restart(name):
+            procs.update(launch(small_config, [('lcbf_ros', name)], log_dir=tmp_path / f'restarted_{name}'))
+            probe.wait_for_nodes([name])
+            return time.monotonic()
+
+        def position():
+            p = odom[-1].pose.pose.position
+            return np.array([p.x, p.y, p.z])
+
+        assert send_goal_until_routed(0.0)
+        probe.spin_until(lambda: False, 3.0)
+
+        killed = kill('planner')
+        assert probe.spin_until(lambda: any(t > killed + 0.05 and n == 'safety_filter' and 'nominal stale' in msg
+                                            for t, n, msg in diags), 2.0)
+        before = position()
+        assert send_goal_until_routed(restart('planner'))
+        probe.spin_until(lambda: False, 3.0)
+        assert np.linalg.norm(position() - before) > 0.3           # flying on
+
+        killed = kill('map_server')
+        probe.spin_until(lambda: False, 2.0)
+        assert all(s == STATUS_CODES['ok'] or s == STATUS_CODES['fallback_infeasible']
+                   for t, s in states if t > killed), 'the filter lost its map with the map server'
+        restart('map_server')
+        filter_log = tmp_path / 'safety_filter.log'
+        assert probe.spin_until(lambda: 'map updated online' in filter_log.read_text(), 10.0)
+
+        killed = kill('safety_filter')
+        plant_log = tmp_path / 'sim_plant.log'
+        assert probe.spin_until(lambda: 'no command for over cmd_timeout' in plant_log.read_text(), 2.0)
+        restarted = restart('safety_filter')
+        assert probe.spin_until(lambda: any(t > restarted and s == STATUS_CODES['ok'] for t, s in states), 20.0)
+
+        goal_at = np.array([8.5, 8.5, 8.5])
+        reached = probe.spin_until(lambda: np.linalg.norm(position() - goal_at) <= 0.5, 90.0)
+        print(f'after three kills: reached the goal {reached}, collided {any(collided)}')
+        assert reached and not any(collided)
+        assert all(procs[name].poll() is None for name in ('planner', 'map_server', 'safety_filter', 'sim_plant'))
+    finally:
+        probe.close()
