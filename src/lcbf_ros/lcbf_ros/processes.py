@@ -4,6 +4,8 @@ benchmarks and lcbf_tello's test host start and stop nodes with these.
 A node is (package, executable).  Its executable is <prefix>/lib/<package>/<executable>, the prefix
 the one on AMENT_PREFIX_PATH whose ament index lists the package.
 """
+import fcntl
+import glob
 import os
 import signal
 import subprocess
@@ -71,8 +73,57 @@ def start_nodes(nodes, config, log_dir, env, ros_args=(), extra_args=None, cwd=N
     return procs
 
 
+def _mapped_files():
+    """Every file some process has mapped (/proc/*/maps)."""
+    mapped = set()
+    for maps in glob.glob('/proc/[0-9]*/maps'):
+        try:
+            with open(maps) as fh:
+                mapped.update(line.split(None, 5)[5].strip() for line in fh if line.count(' ') >= 5 and '/' in line)
+        except (OSError, IndexError):
+            continue                                     # gone, or not ours to read
+    return mapped
+
+
+def stale_shared_memory(shm='/dev/shm'):
+    """Fast DDS shared-memory files whose owner is gone.  Each segment and port its owner listens on has a
+    lock file (`_el`) that the live owner holds locked, so one we can lock has no owner.  A port that
+    others wrote to outlives its owner without a lock file: it is stale when no process maps it.  A port's
+    mutex goes with it."""
+    stale, mapped = [], None
+    for path in sorted(glob.glob(os.path.join(shm, 'fastrtps_*'))):
+        if path.endswith('_el'):
+            continue
+        lock = path + '_el'
+        if os.path.exists(lock):
+            try:
+                with open(lock, 'ab') as fh:
+                    fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                continue                                 # held: in use
+            stale += [path, lock]
+        else:
+            mapped = _mapped_files() if mapped is None else mapped
+            if path in mapped:
+                continue
+            stale.append(path)
+        if os.path.basename(path).startswith('fastrtps_port'):
+            stale.append(os.path.join(shm, f'sem.{os.path.basename(path)}_mutex'))
+    return [path for path in stale if os.path.exists(path)]
+
+
+def remove_stale_shared_memory():
+    """Remove what stale_shared_memory() finds: a killed node cannot clean up after itself."""
+    for path in stale_shared_memory():
+        try:
+            os.remove(path)
+        except OSError:
+            pass
+
+
 def stop_nodes(procs, timeout=5.0):
-    """SIGINT each process group, then SIGKILL what is left; returns the exit codes."""
+    """SIGINT each process group, then SIGKILL what is left; returns the exit codes.  If any process ended
+    by a signal (killed here or before), the shared memory it left behind is removed."""
     for p in procs.values():
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGINT)
@@ -83,4 +134,6 @@ def stop_nodes(procs, timeout=5.0):
         except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
+    if any(p.returncode < 0 for p in procs.values()):
+        remove_stale_shared_memory()
     return {name: p.returncode for name, p in procs.items()}

@@ -1,6 +1,7 @@
 """The installed executables (make build) as separate processes over DDS, started as a user would:
 the environment of `source install/setup.bash`, a working directory outside the workspace."""
 import collections
+import glob
 import json
 import os
 import pathlib
@@ -27,7 +28,8 @@ from lcbf_core.params import load_config
 from lcbf_ros.commands import input_to_msg
 from lcbf_ros.diagnostics import kind_of
 from lcbf_ros.conversions import state_to_odom
-from lcbf_ros.processes import SUITE, executable, share_directory, sourced_environment, stop_nodes
+from lcbf_ros.processes import (SUITE, executable, share_directory, sourced_environment, stale_shared_memory,
+                                stop_nodes)
 from lcbf_ros.qos import LATCHED, STREAM
 from lcbf_ros.safety_filter_node import STATE_FIELDS, STATUS_CODES
 
@@ -561,3 +563,20 @@ def test_nodes_killed_mid_flight_are_survived_and_restarted_ones_taken_up(small_
         assert all(procs[name].poll() is None for name in ('planner', 'map_server', 'safety_filter', 'sim_plant'))
     finally:
         probe.close()
+
+
+def test_killed_nodes_leave_no_shared_memory_behind(small_config, launch):
+    """A node killed with SIGKILL cannot remove its Fast DDS segments from /dev/shm (about 250 piled up
+    from killed runs); stop_nodes removes those whose owner is gone."""
+    procs = launch(small_config, [('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter')])
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and not glob.glob('/dev/shm/fastrtps_*_el'):
+        time.sleep(0.2)
+    time.sleep(2.0)
+    for p in procs.values():
+        p.kill()
+        p.wait()
+    assert stale_shared_memory(), 'the killed nodes left nothing: the check would see nothing'
+    codes = stop_nodes(procs)
+    assert set(codes.values()) == {-signal.SIGKILL}
+    assert stale_shared_memory() == []
