@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 # What a user's shell has after `source install/setup.bash`: the installed packages, not the sources.
 INSTALLED := env -u PYTHONPATH bash -c '. install/setup.bash && exec "$$0" "$$@"'
 
-.PHONY: setup build test bench demo demo-tello sim reproduce clean
+.PHONY: setup build test bench demo demo-tello sim reproduce soak clean
 
 setup: $(STAMP)
 
@@ -28,6 +28,9 @@ test: build
 
 bench: build
 	$(PY) bench/bench_filter.py && $(PY) bench/bench_planner.py && $(PY) bench/bench_nodes.py
+
+soak: build
+	LCBF_SOAK_SECONDS=1800 $(PY) -m pytest test/test_soak.py -s -p no:cacheprovider
 
 clean:
 	rm -rf build install log out
