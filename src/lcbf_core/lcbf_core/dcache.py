@@ -14,6 +14,10 @@ import numpy as np
 from .margin import BoxMargin
 
 CHUNK = 16
+# A map change of more cubes than this clears the whole cache instead of cube by cube: the points
+# near the robot are recomputed at the next step (milliseconds), where clearing 100 000 cubes one
+# by one took seconds.
+CLEAR_ALL_ABOVE = 256
 
 
 class DCache:
@@ -106,12 +110,32 @@ class DCache:
                 if key in self._chunks:
                     self._chunks[key][in_chunk] = np.nan
 
-    def set_world(self, world):
-        """Switch to `world`, invalidating only around the cubes that differ; returns how many differ."""
-        old, new = set(self.world.keys()), set(world.keys())
-        changed = list(old ^ new)
+    def set_world(self, world, changed=None):
+        """Switch to `world`, invalidating only around the cubes that differ; returns how many differ.
+
+        changed: changed_cubes(self.world, world), when it was worked out elsewhere (off the control path)."""
+        changed = changed_cubes(self.world, world) if changed is None else changed
         self.world = world
-        if changed:
+        if len(changed) > CLEAR_ALL_ABOVE:
+            self._chunks.clear()
+        elif changed:
             arr = np.array(changed)
             self.invalidate(arr[:, :self.k], arr[:, self.k])
         return len(changed)
+
+
+def changed_cubes(old, new, piece=None, pause=None):
+    """The cubes (centre..., size) in one of the worlds `old`, `new` and not the other.
+
+    piece, pause: build the sets `piece` cubes at a time and call pause() in between, so that a worker
+    thread diffing 100 000 cubes lets the control loop have the interpreter (a set built in one call
+    holds it for tens of milliseconds)."""
+    sets = []
+    for world in (old, new):
+        keys, step = set(), piece or max(len(world), 1)
+        for start in range(0, len(world), step):
+            keys.update(world.keys(start, start + step))
+            if pause is not None:
+                pause()
+        sets.append(keys)
+    return list(sets[0] ^ sets[1])

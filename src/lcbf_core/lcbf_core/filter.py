@@ -94,11 +94,13 @@ class LyapunovCBFFilter:
     def world(self):
         return self.cache.world
 
-    def set_world(self, world):
-        """Apply a new map online; D(q) is recomputed only near cubes that changed. Returns that count."""
+    def set_world(self, world, changed=None):
+        """Apply a new map online; D(q) is recomputed only near cubes that changed. Returns that count.
+
+        changed: dcache.changed_cubes(self.world, world), if it was worked out elsewhere."""
         if world.k != self.model.k:
             raise ValueError(f'world must be {self.model.k}-dimensional, got {world.k}')
-        return self.cache.set_world(world)
+        return self.cache.set_world(world, changed)
 
     def reset(self):
         """Forget the active CBF (e.g. after the robot was moved); the next step switches."""

@@ -1,6 +1,5 @@
 """Axis-aligned cube obstacles with a uniform-grid spatial index, and the YAML map format."""
 import itertools
-from collections import defaultdict
 
 import numpy as np
 
@@ -8,8 +7,9 @@ import numpy as np
 class CubeWorld:
     """N cubes in k = 2 or 3 dimensions: centres (N, k) and edge lengths (N,), in metres.
 
-    A uniform hash grid over the cubes makes `query_box` cost depend on the
-    number of cubes near the box, not on N.
+    A uniform grid over the cubes makes `query_box` cost depend on the number of
+    cubes near the box, not on N: every (cell, cube) pair, sorted by cell, is
+    built with numpy (100 000 cubes in milliseconds) and searched by bisection.
     """
 
     def __init__(self, centers, sizes, bounds=None, frame_id='map', cell_size=None):
@@ -31,13 +31,20 @@ class CubeWorld:
         self.frame_id = frame_id
         self.bounds = None if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
         self.cell_size = float(cell_size) if cell_size else max(2.0 * sizes.max(initial=0.0), 1.0)
-        self._grid = defaultdict(list)
         half = sizes[:, None] / 2
-        lo = np.floor((centers - half) / self.cell_size).astype(int)
-        hi = np.floor((centers + half) / self.cell_size).astype(int)
-        for i in range(len(sizes)):
-            for cell in itertools.product(*(range(a, b + 1) for a, b in zip(lo[i], hi[i]))):
-                self._grid[cell].append(i)
+        lo = np.floor((centers - half) / self.cell_size).astype(np.int64)
+        spans = np.floor((centers + half) / self.cell_size).astype(np.int64) - lo + 1
+        cells, owners = [np.zeros((0, self.k), np.int64)], [np.zeros(0, np.int64)]
+        for offset in itertools.product(*(range(int(m)) for m in spans.max(axis=0, initial=1))):
+            inside = np.all(np.array(offset) < spans, axis=1)
+            cells.append(lo[inside] + offset)
+            owners.append(np.nonzero(inside)[0])
+        cells, owners = np.concatenate(cells), np.concatenate(owners)
+        self._cell_lo = cells.min(axis=0) if len(cells) else np.zeros(self.k, np.int64)
+        self._cell_dims = (cells.max(axis=0) - self._cell_lo + 1) if len(cells) else np.ones(self.k, np.int64)
+        keys = np.ravel_multi_index((cells - self._cell_lo).T, self._cell_dims) if len(cells) else owners
+        order = np.argsort(keys, kind='stable')
+        self._keys, self._owners = keys[order], owners[order]
 
     def __len__(self):
         return len(self.sizes)
@@ -47,9 +54,10 @@ class CubeWorld:
         from .maps import load_map
         return load_map(path)
 
-    def keys(self):
-        """Hashable identity of each cube (centre and size), for diffing two maps."""
-        return [tuple(np.round(c, 9)) + (round(float(s), 9),) for c, s in zip(self.centers, self.sizes)]
+    def keys(self, start=0, stop=None):
+        """Hashable identity of each cube (centre and size) of start:stop, for diffing two maps."""
+        rows = np.column_stack([self.centers[start:stop], self.sizes[start:stop]])
+        return list(map(tuple, np.round(rows, 9).tolist()))
 
     def query_box(self, lo, hi, margin=0.0) -> np.ndarray:
         """Indices of the cubes that intersect the box [lo - margin, hi + margin] (k,)."""
@@ -57,15 +65,21 @@ class CubeWorld:
         hi = np.asarray(hi, float) + margin
         c_lo = np.floor(lo / self.cell_size).astype(int)
         c_hi = np.floor(hi / self.cell_size).astype(int)
+        c_lo = np.maximum(c_lo, self._cell_lo)
+        c_hi = np.minimum(c_hi, self._cell_lo + self._cell_dims - 1)
+        if np.any(c_hi < c_lo):
+            return np.zeros(0, dtype=int)
         n_cells = int(np.prod(c_hi - c_lo + 1))
         if n_cells >= len(self.sizes):
             candidates = np.arange(len(self.sizes))
         else:
-            found = [self._grid[c] for c in itertools.product(*(range(a, b + 1) for a, b in zip(c_lo, c_hi)))
-                     if c in self._grid]
-            if not found:
+            grid = np.meshgrid(*(np.arange(a, b + 1) for a, b in zip(c_lo, c_hi)), indexing='ij')
+            keys = np.ravel_multi_index([g.ravel() - o for g, o in zip(grid, self._cell_lo)], self._cell_dims)
+            starts = np.searchsorted(self._keys, keys, 'left')
+            stops = np.searchsorted(self._keys, keys, 'right')
+            if not np.any(stops > starts):
                 return np.zeros(0, dtype=int)
-            candidates = np.unique(np.concatenate(found)).astype(int)
+            candidates = np.unique(np.concatenate([self._owners[a:b] for a, b in zip(starts, stops) if b > a]))
         half = self.sizes[candidates, None] / 2
         c = self.centers[candidates]
         hit = np.all((c - half <= hi) & (c + half >= lo), axis=1)

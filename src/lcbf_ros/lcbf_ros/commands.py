@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 
-from .qos import STREAM
+from .qos import NEWEST, STREAM
 
 TOPICS = {False: {'nominal': 'cmd/nominal', 'safe': 'cmd/safe'},
           True: {'nominal': 'cmd_vel_nominal', 'safe': 'cmd_vel'}}
@@ -97,7 +97,7 @@ def to_command(model, msg, yaw=0.0, map_frame='map'):
     return Command(_rotate_z(v, yaw) if body else v, body, twist.angular.z)
 
 
-def subscribe(node, model, role, callback, stamped=True, yaw=lambda: 0.0, map_frame='map', qos=STREAM):
+def subscribe(node, model, role, callback, stamped=True, yaw=lambda: 0.0, map_frame='map', qos=NEWEST):
     """Subscribe to topic(model, role); callback(Command) for each message in a known frame.
 
     yaw: returns the yaw (rad) of the latest odometry, for commands in base_link.  A Twist in any

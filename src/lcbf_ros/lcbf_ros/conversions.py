@@ -25,6 +25,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from lcbf_core import CubeWorld
 
+from .marker_cdr import MapMarker, read_marker_array
+
 ENU_AXES = {2: (0, 2), 3: (0, 1, 2)}      # model position axis -> ENU axis
 VELOCITY_TRACKING = ('tello_translational', 'velocity_setpoint')      # [px, vx, py, vy, pz, vz], level
 
@@ -158,32 +160,43 @@ def world_to_markers(world, stamp):
     return msg
 
 
-def markers_to_world(k, msg, frame_id='map'):
-    """CubeWorld from a map MarkerArray; ValueError naming the problem when it holds no usable map
-    (another frame, non-finite or non-positive sizes, bad bounds).  Markers of other types are ignored."""
-    centers, sizes, bounds = [], [], None
-    for m in msg.markers:
-        if m.header.frame_id not in ('', frame_id):
-            raise ValueError(f'marker {m.ns}/{m.id} is in frame {m.header.frame_id!r}, not {frame_id!r}')
+def map_markers(msg):
+    """[MapMarker] of a MarkerArray message (marker_cdr.read_marker_array reads the same from its bytes)."""
+    return [MapMarker(m.header.frame_id, m.ns, m.id, m.type,
+                      np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z]),
+                      np.array([m.scale.x, m.scale.y, m.scale.z]),
+                      np.array([[p.x, p.y, p.z] for p in m.points], float).reshape(-1, 3)) for m in msg.markers]
+
+
+def world_from_markers(k, markers, frame_id='map'):
+    """CubeWorld from [MapMarker]: ValueError naming the problem when they hold no usable map (another
+    frame, non-finite or non-positive sizes, bad bounds).  Markers of other types are ignored."""
+    centers, sizes, bounds = [np.zeros((0, k))], [np.zeros(0)], None
+    for m in markers:
+        if m.frame_id not in ('', frame_id):
+            raise ValueError(f'marker {m.ns}/{m.id} is in frame {m.frame_id!r}, not {frame_id!r}')
         if m.ns == 'obstacles' and m.type == Marker.CUBE_LIST:
-            for p in m.points:
-                centers.append(from_enu(k, [p.x, p.y, p.z])[0])
-                sizes.append(m.scale.x)
+            centers.append(from_enu(k, m.points) if len(m.points) else np.zeros((0, k)))
+            sizes.append(np.full(len(m.points), m.scale[0]))
         elif m.ns == 'bounds' and m.type == Marker.CUBE:
-            c = np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
-            e = np.array([m.scale.x, m.scale.y, m.scale.z]) / 2
+            c, e = m.position, m.scale / 2
             if not (np.all(np.isfinite(c)) and np.all(np.isfinite(e)) and np.all(e > 0)):
                 raise ValueError(f'bounds marker with centre {c.tolist()} and half-extents {e.tolist()}')
             bounds = (from_enu(k, c - e)[0], from_enu(k, c + e)[0])
-    return CubeWorld(np.array(centers).reshape(-1, k), np.array(sizes), bounds=bounds, frame_id=frame_id)
+    return CubeWorld(np.concatenate(centers), np.concatenate(sizes), bounds=bounds, frame_id=frame_id)
 
 
-def receive_map(log, k, msg, use):
-    """use(world) for a usable map message; otherwise log.error (a diagnostics.Throttle: each kind at most
-    once a second) and the node keeps its last good map.  use may raise ValueError too (a planner needs
-    bounds, say)."""
+def markers_to_world(k, msg, frame_id='map'):
+    """CubeWorld from a map MarkerArray message (see world_from_markers)."""
+    return world_from_markers(k, map_markers(msg), frame_id)
+
+
+def receive_map(log, k, data, use):
+    """use(world) for a usable serialised map message (a raw subscription: read with numpy, not rclpy);
+    otherwise log.error (a diagnostics.Throttle: each kind at most once a second) and the node keeps its
+    last good map.  use may raise ValueError too (a planner needs bounds, say)."""
     try:
-        use(markers_to_world(k, msg))
+        use(world_from_markers(k, read_marker_array(data)))
     except ValueError as e:
         log.error(f'map/obstacles refused, keeping the last good map: {e}')
 

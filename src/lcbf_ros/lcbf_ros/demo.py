@@ -113,7 +113,7 @@ def _watch(rig, procs, model, world, goal, tolerance, out_dir, timeout, domain_i
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from .qos import STREAM
+    from .qos import GOAL
     from .recorder import McapRecorder
 
     ctx = Context()
@@ -127,7 +127,7 @@ def _watch(rig, procs, model, world, goal, tolerance, out_dir, timeout, domain_i
         recorder = McapRecorder(node, os.path.join(out_dir, 'recording.mcap'))
         for topic, callback in flight.topics().items():
             recorder.listen(topic, callback)
-        goal_pub = node.create_publisher(PoseStamped, 'goal_pose', STREAM)
+        goal_pub = node.create_publisher(PoseStamped, 'goal_pose', GOAL)
         goal_msg = _goal_message(world, model, goal)
         t0 = time.monotonic()
         first_goal, last_goal, airborne = None, -1.0, False

@@ -16,7 +16,7 @@ from lcbf_core.factory import world_from
 
 from .conversions import from_enu, world_to_markers
 from .node_params import declare, params_file_dir, spin_node
-from .qos import LATCHED, STREAM
+from .qos import LATCHED, NEWEST
 
 
 class MapServer(Node):
@@ -31,7 +31,7 @@ class MapServer(Node):
         self.revealed = np.zeros(len(self.world), bool)
         if self.params['reveal_radius'] > 0:
             self.position = None
-            self.create_subscription(Odometry, 'odom', self.on_odom, STREAM)
+            self.create_subscription(Odometry, 'odom', self.on_odom, NEWEST)
             self.create_timer(self.params['publish_period'], self.reveal)
             self.publish(self.revealed)
         else:

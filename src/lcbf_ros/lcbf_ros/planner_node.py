@@ -18,7 +18,7 @@ from lcbf_core.factory import make_planner, model_from
 from . import commands, diagnostics
 from .conversions import from_enu, odom_to_state, receive_map, route_to_path, yaw_of
 from .node_params import declare, spin_node
-from .qos import LATCHED, STREAM
+from .qos import GOAL, LATCHED, NEWEST
 
 
 class PlannerNode(Node):
@@ -37,9 +37,9 @@ class PlannerNode(Node):
         self.path_pub = self.create_publisher(Path, 'planner/path', LATCHED)
         self.diag = diagnostics.Reporter(self)
         self.throttle = diagnostics.Throttle(self)
-        self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED)
-        self.create_subscription(Odometry, 'odom', self.on_odom, STREAM)
-        self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, STREAM)
+        self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED, raw=True)
+        self.create_subscription(Odometry, 'odom', self.on_odom, NEWEST)
+        self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, GOAL)
         self.create_timer(self.params['command_period'], self.on_timer)
 
     def on_map(self, msg):
@@ -51,9 +51,9 @@ class PlannerNode(Node):
         else:
             self.planner.set_world(world)
         self.world = world
-        if self.goal is not None and self.goal_problem(self.goal):
-            self.get_logger().error(f'goal {self.goal.tolist()} dropped with the new map: '
-                                    f'{self.goal_problem(self.goal)}')
+        problem = self.goal_problem(self.goal) if self.goal is not None else None
+        if problem:
+            self.get_logger().error(f'goal {self.goal.tolist()} dropped with the new map: {problem}')
             self.goal = None
         if self.goal is not None:
             self.planner.set_goal(self.goal)

@@ -1,9 +1,19 @@
-"""QoS profiles shared by the nodes."""
+"""QoS of each stream, chosen for a ground station and a vehicle on a lossy Wi-Fi link.
+
+- LATCHED (the map, the collision flag, the route): reliable and transient local, depth 1: it must
+  arrive, and a node that starts or restarts late must still get the last one.
+- STREAM, for the publishers of state and commands: reliable, depth 1, so a subscriber that asks for
+  reliability (a robot base on cmd_vel, `ros2 topic echo`) gets it, and only the newest is kept for it.
+- NEWEST, for our own subscriptions to state and commands: best effort, depth 1.  Only the newest
+  matters: a lost odom or nominal is replaced 10 ms later, while retransmitting it over a lossy link
+  would hold the fresh one up behind it.  (A best-effort reader takes a reliable writer's messages.)
+- GOAL: reliable, depth 1: a goal is sent once.
+- CLOCK: as rclpy's time source subscribes to /clock.
+"""
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-# Latched data (the map, the collision flag): late subscribers still get the last message.
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-# Streams (state, commands): the newest message matters.
-STREAM = QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-# /clock: as the ROS 2 time source subscribes to it (best effort, newest only).
-CLOCK = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+STREAM = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+GOAL = STREAM
+CLOCK = NEWEST

@@ -12,7 +12,8 @@ the state it was computed from.  Ages are measured on the node's clock (use_sim_
 - no state, or state older than state_timeout (by arrival time): hover, ERROR;
 - nominal older than nominal_timeout (0: the interface's default): the hover nominal is filtered, WARN;
 - NaN/Inf anywhere: the filter's invalid_input fallback, ERROR; the node keeps running;
-- a new map is applied online through the core's cache invalidation.
+- a new map is read and diffed on a thread of its own (map_worker) and applied online through the
+  core's cache invalidation, so a big map never holds up the commands.
 """
 import collections
 import time
@@ -26,9 +27,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 from lcbf_core.factory import make_filter, model_and_clf
 
 from . import commands, diagnostics
-from .conversions import odom_to_state, receive_map, to_enu, yaw_of
+from .conversions import odom_to_state, to_enu, yaw_of
+from .map_worker import MapWorker
 from .node_params import declare, spin_node
-from .qos import LATCHED, STREAM
+from .qos import LATCHED, NEWEST, STREAM
 
 STATE_FIELDS = ['h', 'q_x', 'q_y', 'q_z', 'status_code', 'solve_time_ms', 'du_norm', 'n_candidates']
 STATUS_CODES = {'ok': 0, 'fallback_infeasible': 1, 'fallback_outside': 2, 'invalid_input': 3,
@@ -56,22 +58,21 @@ class SafetyFilterNode(Node):
         self.marker_pub = self.create_publisher(MarkerArray, 'safety_filter/level_set', STREAM)
         self.diag = diagnostics.Reporter(self)
         self.throttle = diagnostics.Throttle(self)
-        self.create_subscription(Odometry, 'odom', self.on_odom, STREAM)
+        self.create_subscription(Odometry, 'odom', self.on_odom, NEWEST)
         commands.subscribe(self, self.model, 'nominal', self.on_nominal, stamped, lambda: self.yaw)
-        self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED)
+        self.maps = MapWorker(self.model.k, self.throttle)
+        self.create_subscription(MarkerArray, 'map/obstacles', self.maps.submit, LATCHED, raw=True)
         self.period = self.params['switch_period']
         self.create_timer(self.period, self.on_timer)
 
-    def on_map(self, msg):
-        receive_map(self.throttle, self.model.k, msg, self.use_map)
-
-    def use_map(self, world):
+    def use_map(self, world, changed=None):
+        """Swap in a world the map worker read (changed: its diff against the world in use, if known)."""
         if self.filter is None:
             self.filter = make_filter({'safety_filter': self.params}, world)
             self.level_set_axes = np.diag(np.linalg.inv(self.filter.M))      # for the level-set marker
             self.get_logger().info(f'map received: {len(world)} cubes')
         else:
-            changed = self.filter.set_world(world)
+            changed = self.filter.set_world(world, changed)
             self.get_logger().info(f'map updated online: {changed} cubes changed, {len(world)} in all')
 
     def apply_parameter(self, name, value):
@@ -102,6 +103,9 @@ class SafetyFilterNode(Node):
         self.published_since_tick = False
 
     def publish(self):
+        ready = self.maps.take()
+        if ready is not None:
+            self.use_map(*ready)
         clock = self.get_clock().now()
         now, self.now_stamp = clock.nanoseconds * 1e-9, clock.to_msg()
         self.last_publish, self.published_since_tick = now, True
@@ -143,6 +147,9 @@ class SafetyFilterNode(Node):
         h = state.position[0]
         self.diag.report(level, message, lambda: {'status': status, 'h': h, 'state_age_s': state_age_s,
                                                   'timer_jitter_p99_ms': self.timer_jitter_p99_ms()})
+
+    def on_shutdown(self):
+        self.maps.stop()
 
     def timer_jitter_p99_ms(self):
         """p99 of |timer interval - switch_period| over the last 1000 ticks (ms)."""

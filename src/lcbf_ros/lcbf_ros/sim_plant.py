@@ -48,7 +48,7 @@ class SimPlant(Node):
         self.odom_pub = self.create_publisher(Odometry, 'odom', STREAM)
         self.collision_pub = self.create_publisher(Bool, 'sim/collision', LATCHED)
         commands.subscribe(self, self.model, 'safe', self.on_command, self.params['enable_stamped_cmd_vel'])
-        self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED)
+        self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED, raw=True)
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.reset()
         # As the clock's source it ticks on the wall clock, whatever use_sim_time says.

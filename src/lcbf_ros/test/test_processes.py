@@ -18,11 +18,12 @@ from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from visualization_msgs.msg import MarkerArray
 
-from lcbf_core import models
+from lcbf_core import CubeWorld, models
 from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
 from lcbf_ros.commands import input_to_msg
@@ -580,3 +581,44 @@ def test_killed_nodes_leave_no_shared_memory_behind(small_config, launch):
     codes = stop_nodes(procs)
     assert set(codes.values()) == {-signal.SIGKILL}
     assert stale_shared_memory() == []
+
+
+def test_a_100000_cube_map_does_not_hold_up_the_commands(small_config, launch, domain_id, tmp_path):
+    """The map is read and diffed on the filter's map worker: while a 100 000-cube map arrives and is
+    applied, cmd/safe has no gap over 100 ms (it took 10 s in the callback before)."""
+    from builtin_interfaces.msg import Time
+    from lcbf_ros.conversions import world_to_markers
+    procs = launch(small_config, [('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter'), ('lcbf_ros', 'sim_plant')])
+    probe = Probe(domain_id)
+    try:
+        probe.wait_for_nodes(procs)
+        stamps, states = [], []
+        # The probe itself stalls while it serialises 2.4 MB: keep every message and time the commands by
+        # the stamp of the filter state that goes out with each (the filter's clock when it was sent).
+        every = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+        def on_state(m):
+            states.append(status_of(m))
+            stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+        probe.node.create_subscription(JointState, '/safety_filter/state', on_state, every)
+        assert probe.spin_until(lambda: states and states[-1] == STATUS_CODES['ok'], 20)
+        rng = np.random.default_rng(0)
+        big = CubeWorld(rng.uniform(20, 300, (100000, 3)), np.full(100000, 2.0),
+                        bounds=(np.zeros(3), np.full(3, 300.0)))
+        message = world_to_markers(big, Time())
+        map_pub = probe.node.create_publisher(MarkerArray, '/map/obstacles', LATCHED)
+        filter_log = tmp_path / 'safety_filter.log'
+        probe.spin_until(lambda: False, 0.5)
+        stamps.clear()
+        sent = time.monotonic()
+        map_pub.publish(message)
+        assert probe.spin_until(lambda: '100000 in all' in filter_log.read_text(), 30.0), 'the big map never applied'
+        applied = time.monotonic()
+        probe.spin_until(lambda: False, 1.0)
+        gaps = np.diff(stamps) * 1e3
+        print(f'100 000 cubes applied {applied - sent:.2f} s after sending; largest cmd/safe gap {gaps.max():.0f} ms '
+              f'over {len(stamps)} commands')
+        assert gaps.max() <= 100.0
+        assert states[-1] == STATUS_CODES['ok'] and all(p.poll() is None for p in procs.values())
+    finally:
+        probe.close()

@@ -31,7 +31,7 @@ from lcbf_ros import commands, diagnostics
 from lcbf_ros.conversions import state_to_odom
 from lcbf_ros.executors import QueuedTaskSafeExecutor
 from lcbf_ros.node_params import declare, spin_node
-from lcbf_ros.qos import STREAM
+from lcbf_ros.qos import NEWEST, STREAM
 
 from .link import TelloLink
 from .sticks import rc_from_command
@@ -71,7 +71,7 @@ class TelloBridge(Node):
         commands.subscribe(self, models.get('velocity_setpoint'), 'safe', self.on_cmd_vel,
                            p['enable_stamped_cmd_vel'], self.yaw_enu)
         if p['pose_source'] == 'external':
-            self.create_subscription(PoseStamped, p['pose_topic'], self.on_external_pose, STREAM)
+            self.create_subscription(PoseStamped, p['pose_topic'], self.on_external_pose, NEWEST)
         timers = MutuallyExclusiveCallbackGroup()
         self.create_timer(1.0 / p['rc_rate'], self.on_rc_timer, callback_group=timers)
         self.create_timer(0.02, self.on_poll, callback_group=timers)
