@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 # What a user's shell has after `source install/setup.bash`: the installed packages, not the sources.
 INSTALLED := env -u PYTHONPATH bash -c '. install/setup.bash && exec "$$0" "$$@"'
 
-.PHONY: setup build test bench demo demo-tello sim reproduce soak clean
+.PHONY: setup build test bench demo demo-tello sim reproduce navigation soak clean
 
 setup: $(STAMP)
 
@@ -30,13 +30,16 @@ bench: build
 	$(PY) bench/bench_filter.py && $(PY) bench/bench_planner.py && $(PY) bench/bench_nodes.py
 
 soak: build
-	LCBF_SOAK_SECONDS=1800 $(PY) -m pytest test/test_soak.py -s -p no:cacheprovider
+	LCBF_SOAK_SECONDS=1800 $(PY) -m pytest test/test_soak.py -s -p no:cacheprovider --timeout 2400
 
 clean:
 	rm -rf build install log out
 
 reproduce: setup
-	$(PY) scripts/reproduce.py
+	$(PY) scripts/reproduce.py && $(PY) scripts/navigation.py
+
+navigation: setup
+	$(PY) scripts/navigation.py
 
 demo: build
 	$(INSTALLED) $(PY) -m lcbf_ros.demo --out out/demo

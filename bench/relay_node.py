@@ -10,8 +10,8 @@ import rclpy
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 
-from lcbf_ros.node_params import spin_node
 from lcbf_ros.qos import STREAM
+from lcbf_ros.spin import spin_node
 
 
 def relay_node():

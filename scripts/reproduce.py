@@ -5,7 +5,9 @@ Fig. 3: lcbf against the baseline CBF-QP and the APF-CBF-QP, same starts, goals 
 Fig. 4: the 10-state quadrotor in two cluttered 30 m maps.
 Each row of the table aggregates every seed of one experiment.  The planar nominal (21) has no
 random term, so there the seed draws measurement noise (PLANAR_NOISE, in m and m/s) instead;
-the quadrotor's seed draws the delta of (25) and no noise is added.
+the quadrotor's seed draws the delta of (25) and no noise is added.  Every run uses the paper's
+bang-bang nominal (21), (25) without our progress monitor: the default path-following nominal is
+measured by scripts/navigation.py.
 """
 import argparse
 import json
@@ -42,6 +44,7 @@ EXPERIMENTS = [
 def one_run(job):
     name, _, config_path, map_name, method, start, goal, seed = job
     config = load_config(config_path)
+    config['planner'].update(nominal='bang_bang', stall_time=0.0)      # the paper's nominal, as the paper flew it
     world = load_map(os.path.join(MAPS, map_name))
     noise = PLANAR_NOISE if world.k == 2 else 0.0
     model, result = simulate(config, world, np.array(start, float), np.array(goal, float), seed, method,

@@ -11,7 +11,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 PACKAGES = ('lcbf_core', 'lcbf_ros', 'lcbf_tello')
 # Python module -> rosdep key (ros/rosdistro rosdep/python.yaml, or a ROS package of Jazzy).
 KEYS = {'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'yaml': 'python3-yaml',
-        'matplotlib': 'python3-matplotlib', 'mpl_toolkits': 'python3-matplotlib', 'proxsuite': 'proxsuite', 'mcap': 'mcap-ros2-support',
+        'matplotlib': 'python3-matplotlib', 'mpl_toolkits': 'python3-matplotlib', 'proxsuite': 'proxsuite',
+        'mcap': 'mcap-ros2-support',
         'mcap_ros2': 'mcap-ros2-support', 'pytest': 'python3-pytest', 'hypothesis': 'python3-hypothesis',
         'setuptools': 'python3-setuptools'}
 ROS_PACKAGES = {'rclpy', 'rcl_interfaces', 'ament_index_python', 'builtin_interfaces', 'rosgraph_msgs',

@@ -5,6 +5,7 @@ import os
 import time
 
 import numpy as np
+import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
@@ -25,6 +26,7 @@ def rss_mb(pid):
         return next(int(line.split()[1]) for line in fh if line.startswith('VmRSS')) / 1024
 
 
+@pytest.mark.timing
 def test_soak(small_config, launch, domain_id):
     procs = launch(small_config)
     ctx = Context()

@@ -23,19 +23,6 @@ from .filter import FALLBACK_INFEASIBLE, OK, FilterOutput
 from .qp import ProxsuiteQP
 
 
-def nearest_points(world, p, radius):
-    """(nearest points on the cubes within `radius` of p (J, k), their distances (J,))."""
-    idx = world.query_box(p, p, radius)
-    if len(idx) == 0:
-        return np.zeros((0, len(p))), np.zeros(0)
-    half = world.sizes[idx, None] / 2
-    c = world.centers[idx]
-    nearest = np.clip(p, c - half, c + half)
-    dist = np.linalg.norm(p - nearest, axis=1)
-    keep = dist <= radius
-    return nearest[keep], dist[keep]
-
-
 class DistanceECBF:
     """Baseline exponential CBF-QP on the distances to nearby cubes (planar two-rotor only)."""
 
@@ -45,7 +32,7 @@ class DistanceECBF:
         self.model, self.world = model, world
         self.robot_radius, self.decay, self.sensing_range = robot_radius, decay, sensing_range
         self.gravity = model.params['gravity']
-        self._qps = {}
+        self._qp = ProxsuiteQP(2, eps=1e-9)
 
     def shape_nominal(self, x, u_nom):
         return u_nom
@@ -53,7 +40,7 @@ class DistanceECBF:
     def step(self, t, x, u_nom):
         u_nom = self.shape_nominal(x, np.asarray(u_nom, float))
         p, v, theta = x[[0, 2]], x[[1, 3]], x[4]
-        points, dist = nearest_points(self.world, p, self.sensing_range)
+        _, points, dist = self.world.nearest_points(p, self.sensing_range)
         if len(dist) == 0:
             u = np.clip(u_nom, self.model.u_min, self.model.u_max)
             return FilterOutput(u, math.inf, np.full(2, np.nan), OK, 0, False, math.nan)
@@ -65,8 +52,7 @@ class DistanceECBF:
         # h'' = 2 v.v + 2 d.(T body - g e_y), T = f1 + f2: rows a_j (f1 + f2) >= beta_j
         rows = np.outer(2 * d @ body, np.ones(2))
         beta = -2 * (v @ v) + 2 * self.gravity * d[:, 1] - 2 * lam * h_dot - lam ** 2 * h
-        qp = self._qps.setdefault(len(h), ProxsuiteQP(2, n_constraints=len(h), eps=1e-9))
-        u, solved = qp.solve(u_nom, rows, beta, self.model.u_min, self.model.u_max)
+        u, solved = self._qp.solve(u_nom, rows, beta, self.model.u_min, self.model.u_max)
         residual = float(np.min(rows @ u - beta))
         if not solved or residual < -1e-6:
             return FilterOutput(self.model.u_eq.copy(), float(h.min()), np.full(2, np.nan),
@@ -84,7 +70,7 @@ class ApfECBF(DistanceECBF):
 
     def shape_nominal(self, x, u_nom):
         p, theta = x[[0, 2]], x[4]
-        points, dist = nearest_points(self.world, p, self.apf_range + self.robot_radius)
+        _, points, dist = self.world.nearest_points(p, self.apf_range + self.robot_radius)
         rho = np.maximum(dist - self.robot_radius, 1e-3)
         if len(rho) == 0:
             return u_nom
@@ -96,15 +82,3 @@ class ApfECBF(DistanceECBF):
         thrust = a_rep @ body                                   # along the body axis
         torque = self.tilt_gain * (body[1] * a_rep[0] - body[0] * a_rep[1])   # tilt toward a_rep
         return u_nom + np.array([thrust + torque, thrust - torque]) / 2
-
-
-def make_baseline(method, config, world):
-    """'cbf_qp' or 'apf_cbf_qp' for the config's model (planar two-rotor only)."""
-    from .factory import model_and_clf
-    model, _, _ = model_and_clf(config['safety_filter'])
-    radius = config['safety_filter']['robot_radius']
-    if method == 'cbf_qp':
-        return DistanceECBF(model, world, robot_radius=radius)
-    if method == 'apf_cbf_qp':
-        return ApfECBF(model, world, robot_radius=radius)
-    raise ValueError(f'unknown method {method!r}')

@@ -18,8 +18,15 @@ def check_spd(P, name='P') -> np.ndarray:
     return 0.5 * (P + P.T)
 
 
-def _weight(W, size, name):
-    W = np.eye(size) if W is None else np.atleast_2d(np.asarray(W, dtype=float))
+def weight(W, size, name):
+    """An LQR weight (size, size): identity for None or an empty list, a 1-D list is its diagonal."""
+    if W is None or len(W) == 0:
+        return np.eye(size)
+    W = np.asarray(W, dtype=float)
+    if W.ndim == 1:
+        if len(W) != size:
+            raise ValueError(f'{name}: expected {size} numbers for this model, got {len(W)}')
+        W = np.diag(W)
     if W.shape != (size, size):
         raise ValueError(f'{name} must be ({size}, {size}), got shape {W.shape}')
     return W
@@ -32,8 +39,8 @@ def lqr(model, Q=None, R=None) -> np.ndarray:
     Returns P (n, n), checked symmetric positive definite.
     """
     A, B = model.linearize()
-    Q = _weight(Q, model.n, 'Q')
-    R = check_spd(_weight(R, model.m, 'R'), 'R')
+    Q = weight(Q, model.n, 'Q')
+    R = check_spd(weight(R, model.m, 'R'), 'R')
     P = scipy.linalg.solve_continuous_are(A, B, Q, R)
     return check_spd(P, 'P (Riccati solution)')
 
@@ -41,8 +48,13 @@ def lqr(model, Q=None, R=None) -> np.ndarray:
 def lqr_gain(model, P, R=None) -> np.ndarray:
     """LQR feedback K = R^-1 B'P (m, n) at hover: u = u_eq - K (x - x_eq)."""
     _, B = model.linearize()
-    R = _weight(R, model.m, 'R')
+    R = weight(R, model.m, 'R')
     return np.linalg.solve(R, B.T @ P)
+
+
+def lqr_law(model, K, x, q) -> np.ndarray:
+    """The LQR law toward hover at position q, u = u_eq - K (x - x_eq(q)), clipped to the input box."""
+    return np.clip(model.u_eq - K @ (x - model.equilibrium(q)), model.u_min, model.u_max)
 
 
 def schur_complement(P, T) -> np.ndarray:

@@ -1,17 +1,25 @@
 """lcbf-sim: fly one scenario in simulation and write summary.json, trajectory.csv, trajectory.png, h.png."""
 import argparse
 import json
+import os
 import sys
 
 import numpy as np
 
-from .factory import make_filter, make_planner, world_from
+from .factory import make_baseline, make_filter, make_planner, world_from
 from .maps import MapError, check_free, load_map
 from .params import ConfigError, load_config
 from .report import write_run
 from .sim import run_scenario
 
 METHODS = ('lcbf', 'cbf_qp', 'apf_cbf_qp')
+
+
+NO_ROUTE = 3          # the exit code when no route joins start and goal
+
+
+class NoRoute(Exception):
+    pass
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -27,6 +35,8 @@ def parser():
     p.add_argument('--goal', nargs='+', type=float, metavar='X', help='goal position X Y [Z] (m)')
     p.add_argument('--seed', type=int, help='seed of the nominal and the noise')
     p.add_argument('--method', choices=METHODS, default='lcbf', help='safety filter (baselines: planar only)')
+    p.add_argument('--nominal', choices=('path_following', 'bang_bang'),
+                   help="nominal command (default: the config's planner.nominal)")
     p.add_argument('--duration', type=float, help='longest flight (s)')
     p.add_argument('--noise', type=float, help='std. dev. of the measurement noise')
     p.add_argument('--delay', type=float, help='measurement delay (s)')
@@ -37,7 +47,6 @@ def parser():
 def make_safety(method, config, world):
     if method == 'lcbf':
         return make_filter(config, world)
-    from .baselines import make_baseline
     return make_baseline(method, config, world)
 
 
@@ -53,6 +62,13 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     safety = make_safety(method, config, world)
     planner = make_planner(config, world, seed=seed)
     planner.set_goal(goal)
+    if not planner.plan(start):
+        raise NoRoute(f'no route from {start.tolist()} to {goal.tolist()} at any clearance from '
+                      f"{config['planner']['plan_clearance']} m down to 0 m beyond the robot radius "
+                      f"({config['planner']['robot_radius']} m)")
+    if planner.clearance_used < config['planner']['plan_clearance']:
+        print(f"lcbf-sim: no route at plan_clearance {config['planner']['plan_clearance']} m: flying one at "
+              f'{planner.clearance_used} m', file=sys.stderr)
     result = run_scenario(planner.model, world, safety, planner, start, goal, duration,
                           control_period=config['safety_filter']['switch_period'],
                           dt=sim['integration_step'], robot_radius=sim['robot_radius'],
@@ -77,6 +93,8 @@ def run(args):
         check_free(world, point, config['sim_plant']['robot_radius'], name,
                    args.map or config['map_server']['map_file'])
     seed = config['lcbf_sim']['seed'] if args.seed is None else args.seed
+    if args.nominal:
+        config['planner']['nominal'] = args.nominal
     progress = print_progress if sys.stderr.isatty() else None
     model, result = simulate(config, world, start, goal, seed, args.method, args.duration, args.noise,
                              args.delay, progress)
@@ -85,10 +103,20 @@ def run(args):
     return write_run(args.out, model, world, result, start, goal, title=f'{args.method}, seed {seed}')
 
 
+def write_no_route(out, message):
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, 'summary.json'), 'w') as fh:
+        json.dump({'no_route': True, 'reached_goal': False, 'collided': False, 'error': message}, fh, indent=2)
+
+
 def main(argv=None):
     args = parser().parse_args(argv)
     try:
         summary = run(args)
+    except NoRoute as e:
+        print(f'lcbf-sim: error: {e}', file=sys.stderr)
+        write_no_route(args.out, str(e))
+        return NO_ROUTE
     except (ConfigError, MapError, ValueError) as e:
         print(f'lcbf-sim: error: {e}', file=sys.stderr)
         return 2

@@ -12,6 +12,7 @@ from collections import OrderedDict
 import numpy as np
 
 from .margin import BoxMargin
+from .world import cube_gaps
 
 CHUNK = 16
 # A map change of more cubes than this clears the whole cache instead of cube by cube: the points
@@ -41,7 +42,7 @@ class DCache:
         if len(near):
             centers, half = self.world.centers[near], self.world.sizes[near] / 2 + self.robot_radius
             delta = centers[None, :, :] - q[:, None, :]                        # (K, J, k)
-            gap = np.maximum(np.abs(delta) - half[None, :, None], 0.0)
+            gap = cube_gaps(delta, half[None, :, None])
             close = np.einsum('kjd,kjd->kj', gap, gap) <= self.reach ** 2     # others give m >= b
             rows, cols = np.nonzero(close)
             if len(rows):

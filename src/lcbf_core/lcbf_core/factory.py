@@ -2,24 +2,17 @@
 import numpy as np
 
 from . import clf, models
+from .baselines import ApfECBF, DistanceECBF
 from .filter import LyapunovCBFFilter
 from .maps import MapError, load_map, random_cubes
 from .planner import NominalPlanner
 from .world import CubeWorld
 
 
-def _weight(diag, size, name):
-    if not diag:
-        return np.eye(size)
-    if len(diag) != size:
-        raise ValueError(f'{name}: expected {size} numbers for this model, got {len(diag)}')
-    return np.diag(diag)
-
-
 def clf_weights(model, filter_cfg):
     """(Q, R) of the LQR behind the CLF, from lqr_q_diag and lqr_r_diag (identity when empty)."""
-    return (_weight(filter_cfg['lqr_q_diag'], model.n, 'lqr_q_diag'),
-            _weight(filter_cfg['lqr_r_diag'], model.m, 'lqr_r_diag'))
+    return (clf.weight(filter_cfg['lqr_q_diag'], model.n, 'lqr_q_diag'),
+            clf.weight(filter_cfg['lqr_r_diag'], model.m, 'lqr_r_diag'))
 
 
 def world_from(map_cfg):
@@ -46,9 +39,10 @@ def model_and_clf(filter_cfg):
     return model, clf.lqr(model, Q, R), R
 
 
-def make_filter(config, world):
+def make_filter(config, world, clf_of_model=None):
+    """The safety_filter section's filter; clf_of_model: its model_and_clf, if already computed."""
     f = config['safety_filter']
-    model, P, R = model_and_clf(f)
+    model, P, R = clf_of_model or model_and_clf(f)
     return LyapunovCBFFilter(model, P, world, b=f['b'], dq=f['dq'], robot_radius=f['robot_radius'],
                              gamma=f['gamma'], eps=f['eps'], switch_period=f['switch_period'],
                              dt_min=f['dt_min'], qp_solver=f['qp_solver'], R=R)
@@ -60,4 +54,17 @@ def make_planner(config, world, seed=None):
     return NominalPlanner(model_from(p), world, grid_cell=p['grid_cell'], robot_radius=p['robot_radius'],
                           plan_clearance=p['plan_clearance'], replan_distance=p['replan_distance'],
                           goal_tolerance=p['goal_tolerance'], approach_radius=p['approach_radius'],
-                          seed=p['seed'] if seed is None else seed)
+                          seed=p['seed'] if seed is None else seed, nominal=p['nominal'],
+                          carrot_level=p['carrot_level'], stall_time=p['stall_time'],
+                          stall_distance=p['stall_distance'], max_stalls=p['max_stalls'])
+
+
+def make_baseline(method, config, world):
+    """'cbf_qp' or 'apf_cbf_qp' for the config's model (planar two-rotor only)."""
+    model = model_from(config['safety_filter'])
+    radius = config['safety_filter']['robot_radius']
+    if method == 'cbf_qp':
+        return DistanceECBF(model, world, robot_radius=radius)
+    if method == 'apf_cbf_qp':
+        return ApfECBF(model, world, robot_radius=radius)
+    raise ValueError(f'unknown method {method!r}')

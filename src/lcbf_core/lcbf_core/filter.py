@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import clf
+from .checks import positive
 from .dcache import DCache
 from .lattice import Lattice
 from .qp import make_solver
@@ -40,12 +41,6 @@ class FilterOutput:
     constraint_residual: float
 
 
-def _positive(name, value):
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f'{name} must be a positive finite number, got {value!r}')
-    return float(value)
-
-
 class LyapunovCBFFilter:
     """Safety filter for `model` with CLF V(x) = 0.5 x'Px among the cubes of `world`.
 
@@ -59,16 +54,16 @@ class LyapunovCBFFilter:
     def __init__(self, model, P, world, b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3,
                  switch_period=0.01, dt_min=1e-3, qp_solver='closed_form', R=None):
         self.model = model
-        self.b = _positive('b', b)
-        self.dq = _positive('dq', dq)
-        self.gamma = _positive('gamma', gamma)
-        self.eps = _positive('eps', eps)
+        self.b = positive('b', b)
+        self.dq = positive('dq', dq)
+        self.gamma = positive('gamma', gamma)
+        self.eps = positive('eps', eps)
         if self.eps >= self.b:
             raise ValueError(f'eps must be below b={self.b}, got {eps!r}')
         if not (isinstance(robot_radius, (int, float)) and math.isfinite(robot_radius) and robot_radius >= 0):
             raise ValueError(f'robot_radius must be a non-negative finite number, got {robot_radius!r}')
-        self.dt_min = _positive('dt_min', dt_min)
-        self.switch_period = _positive('switch_period', switch_period)
+        self.dt_min = positive('dt_min', dt_min)
+        self.switch_period = positive('switch_period', switch_period)
         if self.switch_period < self.dt_min:
             raise ValueError(f'switch_period must be at least dt_min={self.dt_min}, got {switch_period!r}')
         P = np.asarray(P, dtype=float)
@@ -168,8 +163,7 @@ class LyapunovCBFFilter:
         if self.active is None:
             self.active = np.rint(self.lattice.H_inv @ (self.lattice.TtP @ x) / self.dq).astype(int)
         q = self.active * self.dq
-        x_eq = self.model.equilibrium(q)
-        u = np.clip(self.model.u_eq - self.K_lqr @ (x - x_eq), self.model.u_min, self.model.u_max)
+        u = clf.lqr_law(self.model, self.K_lqr, x, q)
         h = self.cache.at(self.active) - self.lattice.V_at(x, q)
         return self._output(u, h, status, switched, math.nan)
 

@@ -12,10 +12,6 @@ class LatticeBox:
     hi: np.ndarray
     values: np.ndarray   # V(x - T q) for q = index * dq, shape hi - lo + 1
 
-    @property
-    def shape(self):
-        return tuple(self.hi - self.lo + 1)
-
 
 class Lattice:
     """Lattice geometry for V(x) = 0.5 x'Px and embedding T (n, k) with step dq.

@@ -1,4 +1,4 @@
-"""The YAML map format, read by CubeWorld.from_yaml and the map server.
+"""The YAML map format, read by load_map (lcbf-sim and the map server).
 
     frame_id: map
     bounds: {min: [0, 0, 0], max: [30, 30, 30]}
@@ -10,9 +10,9 @@
 Every error names the file, the entry and the problem.
 """
 import numpy as np
-import yaml
 
-from .world import CubeWorld
+from .checks import positive, read_yaml
+from .world import CubeWorld, cube_gaps
 
 
 class MapError(ValueError):
@@ -29,12 +29,6 @@ def _vector(value, k, where):
     return v
 
 
-def _positive(value, where):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
-        raise MapError(f'{where}: expected a positive number, got {value!r}')
-    return float(value)
-
-
 def random_cubes(count, size, bounds, seed, clear=(), clear_radius=0.0):
     """`count` cubes of edge `size` inside bounds, centres uniform, none within clear_radius of a clear point."""
     lo, hi = bounds
@@ -46,7 +40,7 @@ def random_cubes(count, size, bounds, seed, clear=(), clear_radius=0.0):
             break
         c = rng.uniform(lo + size / 2, hi - size / 2)
         if len(clear):
-            gap = np.maximum(np.abs(clear - c) - size / 2, 0.0)
+            gap = cube_gaps(clear - c, size / 2)
             if np.linalg.norm(gap, axis=1).min() <= clear_radius:
                 continue
         centers.append(c)
@@ -81,7 +75,7 @@ def parse_map(data, source='<map>'):
         if not isinstance(ob, dict) or 'center' not in ob or 'size' not in ob:
             raise MapError(f'{where}: expected {{center: [...], size: edge}}, got {ob!r}')
         c = _vector(ob['center'], k, f'{where}.center')
-        s = _positive(ob['size'], f'{where}.size')
+        s = positive(f'{where}.size', ob['size'], MapError)
         if np.any(c - s / 2 < lo) or np.any(c + s / 2 > hi):
             raise MapError(f'{where}: cube at {c.tolist()} of size {s} lies outside the bounds')
         centers.append(c)
@@ -97,7 +91,7 @@ def parse_map(data, source='<map>'):
         count = rnd['count']
         if isinstance(count, bool) or not isinstance(count, int) or count < 0:
             raise MapError(f'{where}.count: expected a non-negative integer, got {count!r}')
-        size = _positive(rnd['size'], f'{where}.size')
+        size = positive(f'{where}.size', rnd['size'], MapError)
         clear = [_vector(p, k, f'{where}.clear[{j}]') for j, p in enumerate(rnd.get('clear') or [])]
         radius = float(rnd.get('clear_radius', 0.0))
         rc, rs = random_cubes(count, size, (lo, hi), rnd['seed'], clear, radius)
@@ -109,14 +103,7 @@ def parse_map(data, source='<map>'):
 
 def load_map(path):
     """CubeWorld from a YAML map file; MapError on a missing, unreadable or invalid file."""
-    try:
-        with open(path) as fh:
-            data = yaml.safe_load(fh)
-    except OSError as e:
-        raise MapError(f'{path}: cannot read map: {e.strerror}') from None
-    except yaml.YAMLError as e:
-        raise MapError(f'{path}: not valid YAML: {e}') from None
-    return parse_map(data, str(path))
+    return parse_map(read_yaml(path, 'map', MapError), str(path))
 
 
 def check_free(world, point, robot_radius, what, source='<map>'):

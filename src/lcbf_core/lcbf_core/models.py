@@ -4,12 +4,26 @@ Every model gives the drift f(x) (n,), the input matrix g(x) (n, m), the
 embedding T (n, k) of the translation (the position coordinates), the input
 box [u_min, u_max] and the equilibrium (hover) input u_eq.  Constants are
 keyword arguments whose defaults are the paper's values.
+
+A model also carries, as plain functions, what the rest of the system needs to know of it: its
+bang-bang nominal for the planner ((21), (25)) and its state <-> RigidBody mapping, which the ROS
+adapters turn into nav_msgs/Odometry.  Adding a model is a factory here and a line in _REGISTRY.
 """
 import inspect
 from dataclasses import dataclass, field
-from typing import Callable, Tuple
+from typing import Callable, NamedTuple, Tuple
 
 import numpy as np
+
+
+class RigidBody(NamedTuple):
+    """What nav_msgs/Odometry says of a state, in ENU (REP-103): position (3,), velocity (3,) in the map
+    frame, roll and pitch (rad), body rates (3,).  Yaw is no state of our models."""
+    position: np.ndarray
+    velocity: np.ndarray
+    roll: float
+    pitch: float
+    angular: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -19,6 +33,8 @@ class Model:
     position_index: the k state indices of the position; T selects them.
     velocity_commands: the inputs are ENU velocity set-points in m/s, so the ROS nodes speak
     geometry_msgs/Twist (cmd_vel) for it instead of the model's input vector.
+    bang_bang(axis, sign, rng): the planner's nominal input for a move along +-axis.
+    body(x) -> RigidBody and state(RigidBody) -> x: the state's pose and motion, exact both ways.
     """
 
     name: str
@@ -30,6 +46,9 @@ class Model:
     u_min: np.ndarray
     u_max: np.ndarray
     u_eq: np.ndarray
+    bang_bang: Callable[[int, int, np.random.Generator], np.ndarray]
+    body: Callable[[np.ndarray], RigidBody]
+    state: Callable[[RigidBody], np.ndarray]
     params: dict = field(default_factory=dict)
     velocity_commands: bool = False
 
@@ -84,6 +103,21 @@ def planar_two_rotor(gravity=2.0, thrust_max=2.0) -> Model:
         s, c = np.sin(x[4]), np.cos(x[4])
         return np.array([[0.0, 0.0], [s, s], [0.0, 0.0], [c, c], [0.0, 0.0], [1.0, -1.0]])
 
+    top = float(thrust_max)
+    table = {(0, 1): [top, 0.0], (0, -1): [0.0, top], (1, 1): [top, top], (1, -1): [0.0, 0.0]}   # (21)
+
+    def bang_bang(axis, sign, rng):
+        return np.array(table[(axis, sign)])
+
+    def body(x):
+        """The vertical plane x-z: position (px, 0, py), pitch = theta, angular.y = omega."""
+        px, vx, py, vy, theta, omega = x
+        return RigidBody(np.array([px, 0.0, py]), np.array([vx, 0.0, vy]), 0.0, theta, np.array([0.0, omega, 0.0]))
+
+    def state(b):
+        p, v, w = b.position, b.velocity, b.angular
+        return np.array([p[0], v[0], p[2], v[2], b.pitch, w[1]])
+
     return Model(
         name='planar_two_rotor',
         state_names=('px', 'vx', 'py', 'vy', 'theta', 'omega'),
@@ -92,6 +126,7 @@ def planar_two_rotor(gravity=2.0, thrust_max=2.0) -> Model:
         f=f, g=g,
         u_min=np.zeros(2), u_max=np.full(2, float(thrust_max)),
         u_eq=np.full(2, gravity / 2.0),
+        bang_bang=bang_bang, body=body, state=state,
         params={'gravity': gravity, 'thrust_max': thrust_max},
     )
 
@@ -120,15 +155,37 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
         return g_matrix
 
     tilt = np.deg2rad(tilt_max_deg)
+    thrust = (0.5 * gravity, gravity / kT, 1.5 * gravity)       # uz: min, hover, max
+
+    def bang_bang(axis, sign, rng):
+        delta = rng.uniform(-np.deg2rad(5), np.deg2rad(5), 2)
+        u = np.array([delta[0], delta[1], thrust[1]])                                               # (25)
+        if axis == 2:
+            u[2] = thrust[2] if sign > 0 else thrust[0]
+        else:
+            u[axis] = sign * tilt
+        return u
+
+    def body(x):
+        """thx tilts the thrust toward +x (pitch = thx), thy toward +y (roll = -thy); the rate states
+        go in angular = (-wy, wx, 0)."""
+        px, vx, thx, wx, py, vy, thy, wy, pz, vz = x
+        return RigidBody(np.array([px, py, pz]), np.array([vx, vy, vz]), -thy, thx, np.array([-wy, wx, 0.0]))
+
+    def state(b):
+        p, v, w = b.position, b.velocity, b.angular
+        return np.array([p[0], v[0], b.pitch, w[1], p[1], v[1], -b.roll, -w[0], p[2], v[2]])
+
     return Model(
         name='uav10',
         state_names=('px', 'vx', 'thx', 'wx', 'py', 'vy', 'thy', 'wy', 'pz', 'vz'),
         input_names=('ux', 'uy', 'uz'),
         position_index=(0, 4, 8),
         f=f, g=g,
-        u_min=np.array([-tilt, -tilt, 0.5 * gravity]),
-        u_max=np.array([tilt, tilt, 1.5 * gravity]),
-        u_eq=np.array([0.0, 0.0, gravity / kT]),
+        u_min=np.array([-tilt, -tilt, thrust[0]]),
+        u_max=np.array([tilt, tilt, thrust[2]]),
+        u_eq=np.array([0.0, 0.0, thrust[1]]),
+        bang_bang=bang_bang, body=body, state=state,
         params={'k0': k0, 'k1': k1, 'n0': n0, 'kT': kT, 'gravity': gravity,
                 'tilt_max_deg': tilt_max_deg},
     )
@@ -151,14 +208,31 @@ def _velocity_tracking(name, gains, taus, u_max, params, velocity_commands=False
     def g(x):
         return g_matrix
 
+    u_max = np.asarray(u_max, float)
+
+    def bang_bang(axis, sign, rng):
+        u = np.zeros(3)                   # full stick (full speed) along the move, like (25) without the delta
+        u[axis] = sign * u_max[axis]
+        return u
+
+    def body(x):
+        """Position and velocity; level attitude (the odometry's yaw is no state)."""
+        px, vx, py, vy, pz, vz = x
+        return RigidBody(np.array([px, py, pz]), np.array([vx, vy, vz]), 0.0, 0.0, np.zeros(3))
+
+    def state(b):
+        p, v = b.position, b.velocity
+        return np.array([p[0], v[0], p[1], v[1], p[2], v[2]])
+
     return Model(
         name=name,
         state_names=('px', 'vx', 'py', 'vy', 'pz', 'vz'),
         input_names=('ux', 'uy', 'uz'),
         position_index=(0, 2, 4),
         f=f, g=g,
-        u_min=-np.asarray(u_max, float), u_max=np.asarray(u_max, float),
+        u_min=-u_max, u_max=u_max,
         u_eq=np.zeros(3),
+        bang_bang=bang_bang, body=body, state=state,
         params=params,
         velocity_commands=velocity_commands,
     )

@@ -10,7 +10,8 @@ import math
 import os
 from dataclasses import dataclass
 
-import yaml
+from . import models
+from .checks import read_yaml
 
 
 @dataclass(frozen=True)
@@ -25,8 +26,8 @@ class Param:
     read_only: bool = False    # a change at run time would be unsafe
 
 
-MODEL = Param('model', 'uav10', 'robot model: planar_two_rotor, uav10, tello_translational or velocity_setpoint',
-              choices=('planar_two_rotor', 'uav10', 'tello_translational', 'velocity_setpoint'), read_only=True)
+MODEL = Param('model', 'uav10', f"robot model: {', '.join(models.names())}", choices=tuple(models.names()),
+              read_only=True)
 CONSTANTS = Param('model_constants', [], "the model's constants in the order of models.constant_names; "
                   'empty: the defaults (the paper\'s values)', -1e6, 1e6, read_only=True)
 RADIUS = Param('robot_radius', 0.2, 'robot radius r (m), Table I', 0.0, 5.0, read_only=True)
@@ -59,7 +60,16 @@ SECTIONS = {
         Param('replan_distance', 1.0, 'replan when farther than this from the route (m)', 0.01, 100.0),
         Param('goal_tolerance', 0.5, 'within this distance the goal is reached (m)', 0.01, 100.0),
         Param('approach_radius', 2.0, 'within this distance of the goal, the LQR hold at the goal instead of '
-              'the bang-bang nominal, which never brakes (m; 0: off)', 0.0, 100.0),
+              'the nominal along the route (m; 0: off)', 0.0, 100.0),
+        Param('nominal', 'path_following', "path_following (LQR toward a carrot on an any-angle route) or "
+              "bang_bang (the paper's (21), (25) on a 4/6-connected route)",
+              choices=('path_following', 'bang_bang'), read_only=True),
+        Param('carrot_level', 3.0, 'path_following: the CLF value V(x - x_eq(carrot)) that sets how far ahead '
+              'the carrot runs', 0.01, 100.0),
+        Param('stall_time', 5.0, 'replan around a place where the robot made no progress for this long '
+              '(s; 0: off)', 0.0, 600.0),
+        Param('stall_distance', 0.5, 'progress along the route that counts as progress (m)', 0.01, 100.0),
+        Param('max_stalls', 3, 'stalls replanned around before the planner reports stuck', 0, 100),
         Param('seed', 0, 'seed of the random delta of the nominal (25)', 0, 2**31 - 1, read_only=True),
         Param('command_period', 0.01, 'period of the nominal command (s)', 0.001, 1.0, read_only=True),
         STAMPED,
@@ -182,13 +192,7 @@ def section_values(section, given, where):
 
 def load_config(path):
     """{section: {parameter: value}} for every section of SECTIONS, from a ROS 2 parameter file."""
-    try:
-        with open(path) as fh:
-            data = yaml.safe_load(fh) or {}
-    except OSError as e:
-        raise ConfigError(f'{path}: cannot read config: {e.strerror}') from None
-    except yaml.YAMLError as e:
-        raise ConfigError(f'{path}: not valid YAML: {e}') from None
+    data = read_yaml(path, 'config', ConfigError) or {}
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: expected node sections at the top level')
     config = {}

@@ -1,13 +1,23 @@
-"""Grid A* and the paper's bang-bang nominal commands, (21) and (25).
+"""Grid A* routes and the nominal command along them: the paper's bang-bang, (21) and (25), or ours.
 
-The nominal is deliberately crude, as in the paper: it points the robot along
-the next A* move at full input and leaves safety and convergence to the filter.
-It never brakes, so near the goal it orbits it (once for 66 s in a demo run)
-instead of settling: within `approach_radius` of the goal (our addition; 0
-turns it off) it switches to the LQR hold at the goal, which brakes and
-converges, and within `goal_tolerance` the goal counts as reached.
+nominal 'bang_bang' (the paper's): a 4/6-connected A* route, and the model's bang-bang input toward
+the next cell.  It is deliberately crude, as in the paper: full input along the next move, safety and
+convergence left to the filter.  It never brakes, so near the goal it orbits it (once for 66 s in a
+demo run) instead of settling: within `approach_radius` of the goal (our addition; 0 turns it off)
+it switches to the LQR hold at the goal, which brakes and converges.
+
+nominal 'path_following' (the default of the nodes and lcbf-sim): an 8/26-connected A* route
+shortened by line of sight, and the CLF's own LQR law toward a carrot on the route, as far ahead as
+keeps V(x - x_eq(carrot)) <= carrot_level and the carrot in line of sight: the carrot's lead, and so
+the speed, is what the CLF's level set allows, and the law brakes by itself at the end of the route.
+
+Both: within `goal_tolerance` the goal counts as reached; with no route at plan_clearance the
+clearance is halved down to zero beyond the robot radius before "no route"; and with no progress
+along the route for stall_time s the planner replans around the place, and after max_stalls
+replans reports "stuck" (hover) instead of trying forever.
 """
 import heapq
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -107,87 +117,247 @@ def astar(grid, start, goal):
     return None
 
 
-def bang_bang(model, axis, sign, rng):
-    """The nominal input for a move along +-axis: (21) planar, (25) quadrotor, full stick or speed for the
-    velocity-tracking models."""
-    if model.name == 'planar_two_rotor':
-        top = model.u_max[0]
-        table = {(0, 1): [top, 0.0], (0, -1): [0.0, top], (1, 1): [top, top], (1, -1): [0.0, 0.0]}   # (21)
-        return np.array(table[(axis, sign)])
-    if model.name == 'uav10':
-        tilt = model.u_max[0]
-        delta = rng.uniform(-np.deg2rad(5), np.deg2rad(5), 2)
-        u = np.array([delta[0], delta[1], model.u_eq[2]])                                           # (25)
-        if axis == 2:
-            u[2] = model.u_max[2] if sign > 0 else model.u_min[2]
-        else:
-            u[axis] = sign * tilt
-        return u
-    if model.name in ('tello_translational', 'velocity_setpoint'):
-        u = np.zeros(3)                   # full stick (full speed) along the move, like (25) without the delta
-        u[axis] = sign * model.u_max[axis]
-        return u
-    raise ValueError(f'no bang-bang nominal for model {model.name!r}')
+def diagonal_moves(k):
+    """[(offset, length, cells the move sweeps)] of the 8 (2D) or 26 (3D) moves.  A move is allowed only
+    when every cell it sweeps is free (its axis-aligned sub-moves too): no corner is cut."""
+    moves = []
+    for offset in itertools.product((-1, 0, 1), repeat=k):
+        if any(offset):
+            axes = [i for i, v in enumerate(offset) if v]
+            swept = [tuple(offset[i] if i in sub else 0 for i in range(k))
+                     for n in range(1, len(axes) + 1) for sub in itertools.combinations(axes, n)]
+            moves.append((offset, math.sqrt(len(axes)), swept))
+    return moves
+
+
+def astar_diagonal(grid, start, goal, weight=1.0):
+    """Shortest 8/26-connected path of free cells (moves of length 1, sqrt 2, sqrt 3 cells, no corner
+    cut), as a list of cell tuples, or None.  The octile distance is the exact free-space heuristic;
+    weighted by `weight` > 1 the search expands far fewer cells for a path at most `weight` times the
+    shortest (weighted A*).
+
+    Cells are flat indices into the grid padded with one blocked layer, so the moves a cell allows and
+    their heuristics are one numpy operation per expansion."""
+    k = len(start)
+    padded = np.pad(grid.blocked, 1, constant_values=True)
+    blocked = padded.ravel()
+    strides = np.array([int(np.prod(padded.shape[i + 1:])) for i in range(k)])
+    moves = diagonal_moves(k)
+    vectors = np.array([offset for offset, _, _ in moves])
+    offsets = vectors @ strides
+    lengths = np.array([length for _, length, _ in moves])
+    width = max(len(swept) for _, _, swept in moves)
+    swept = np.array([[int(np.dot(sub, strides)) for sub in sw] + [int(np.dot(sw[0], strides))] * (width - len(sw))
+                      for _, _, sw in moves])
+    weights = weight * np.array([1.0, math.sqrt(2) - 1, math.sqrt(3) - math.sqrt(2)])[:k]
+    goal_xy = np.array(goal) + 1
+
+    def heuristic(coords):                          # octile distance to the goal, rows of coords
+        d = -np.sort(-np.abs(coords - goal_xy), axis=1)
+        return d @ weights
+
+    s, t = int(np.dot(np.array(start) + 1, strides)), int(np.dot(goal_xy, strides))
+    if blocked[s] or blocked[t]:
+        return None
+    coords = {s: np.array(start) + 1}
+    g, parent, closed = {s: 0.0}, {s: None}, set()
+    heap = [(float(heuristic(coords[s][None])[0]), 0.0, s)]
+    while heap:
+        _, neg_g, cell = heapq.heappop(heap)
+        if cell in closed:
+            continue
+        if cell == t:
+            path = []
+            while cell is not None:
+                path.append(tuple(int(v) - 1 for v in coords[cell]))
+                cell = parent[cell]
+            return path[::-1]
+        closed.add(cell)
+        allowed = ~blocked[cell + swept].any(axis=1)
+        n_coords = coords[cell] + vectors[allowed]
+        h = heuristic(n_coords).tolist()
+        for i, (n, length) in enumerate(zip((cell + offsets[allowed]).tolist(), lengths[allowed].tolist())):
+            g_next = -neg_g + length
+            if n in closed or g.get(n, math.inf) <= g_next:
+                continue
+            g[n], parent[n], coords[n] = g_next, cell, n_coords[i]
+            heapq.heappush(heap, (g_next + h[i], -g_next, n))
+    return None
+
+
+def segment_free(grid, a, b):
+    """True when every point of the segment a-b (m), sampled at a quarter cell, lies in a free cell."""
+    steps = max(1, int(math.ceil(4 * np.linalg.norm(b - a) / grid.cell)))
+    points = a + np.linspace(0.0, 1.0, steps + 1)[:, None] * (b - a)
+    cells = np.clip(np.floor((points - grid.origin) / grid.cell).astype(int), 0, np.array(grid.shape) - 1)
+    return not grid.blocked[tuple(cells.T)].any()
+
+
+def shortcut(grid, points):
+    """The route through `points` (M, k) with every corner dropped that a free straight line can skip
+    (greedy line of sight from each kept point): close to the shortest free polyline."""
+    kept, i = [0], 0
+    while i < len(points) - 1:
+        j = i + 1
+        while j + 1 < len(points) and segment_free(grid, points[i], points[j + 1]):
+            j += 1
+        kept.append(j)
+        i = j
+    return points[kept]
+
+
+class Route:
+    """A polyline (M, k) with arc length: the nearest point's arc length and the point at an arc length."""
+
+    def __init__(self, points):
+        self.points = np.asarray(points, float)
+        self.seg = np.diff(self.points, axis=0)
+        self.seg_len = np.linalg.norm(self.seg, axis=1)
+        self.s = np.concatenate([[0.0], np.cumsum(self.seg_len)])
+        self.length = float(self.s[-1])
+
+    def project(self, p):
+        """(arc length of the point of the route nearest p, its distance from p)."""
+        if len(self.seg) == 0:
+            return 0.0, float(np.linalg.norm(p - self.points[0]))
+        w = np.clip(np.einsum('ij,ij->i', p - self.points[:-1], self.seg) / np.maximum(self.seg_len ** 2, 1e-12),
+                    0.0, 1.0)
+        d = np.linalg.norm(self.points[:-1] + w[:, None] * self.seg - p, axis=1)
+        i = int(np.argmin(d))
+        return float(self.s[i] + w[i] * self.seg_len[i]), float(d[i])
+
+    def at(self, s):
+        """The point at arc length s (clipped to the route)."""
+        s = min(max(s, 0.0), self.length)
+        i = min(int(np.searchsorted(self.s, s, 'right')) - 1, len(self.seg) - 1)
+        if i < 0:
+            return self.points[0].copy()
+        return self.points[i] + (s - self.s[i]) / max(self.seg_len[i], 1e-12) * self.seg[i]
 
 
 @dataclass
 class NominalCommand:
     u: np.ndarray
-    status: str          # 'following', 'approach', 'at_goal', 'no_route', 'no_goal'
+    status: str          # 'following', 'approach', 'at_goal', 'no_route', 'stuck', 'no_goal'
     replanned: bool
 
 
 class NominalPlanner:
-    """A* route to the goal and the bang-bang nominal along it.
+    """A* route to the goal and the nominal along it (see the module's docstring).
 
-    grid_cell (m); plan_clearance (m): extra inflation beyond the robot radius, so that
-    routes avoid gaps too narrow for the filter to let the robot through at speed;
-    replan_distance: leave the route by more than this (m) and
-    it replans; approach_radius (m): within it, the LQR hold at the goal (status 'approach',
-    and 'at_goal' within goal_tolerance); seed: the generator of the random delta in (25).
+    grid_cell (m); plan_clearance (m): extra inflation beyond the robot radius, so that routes avoid
+    gaps too narrow for the filter to let the robot through at speed (halved down to 0 when no route
+    exists at it); replan_distance: leave the route by more than this (m) and it replans;
+    approach_radius (m): within it, the LQR hold at the goal (status 'approach', and 'at_goal' within
+    goal_tolerance); seed: the generator of the random delta in (25); nominal: 'path_following' or
+    'bang_bang'; carrot_level: the CLF value at the carrot; stall_time (s, 0: off), stall_distance (m),
+    max_stalls: the progress monitor.
     """
 
     RETRY_CALLS = 100      # after a failed search, calls before the next one (1 s at 100 Hz)
+    CARROT_STEPS = np.linspace(0.0, 6.0, 31)      # leads (m) tried for the carrot, nearest first
+    ASTAR_WEIGHT = 1.2             # routes within 20% of the shortest before the shortcut, in a tenth the time
+    AVOID_AHEAD = (0.5, 2.0)       # a stall blocks the route from this far ahead of the robot to this far (m)
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
-                 goal_tolerance=0.5, approach_radius=2.0, seed=0):
-        self.model = model
+                 goal_tolerance=0.5, approach_radius=2.0, seed=0, nominal='path_following', carrot_level=3.0,
+                 stall_time=5.0, stall_distance=0.5, max_stalls=3):
+        if nominal not in ('path_following', 'bang_bang'):
+            raise ValueError(f"nominal must be 'path_following' or 'bang_bang', got {nominal!r}")
+        self.model, self.nominal = model, nominal
         self.grid_cell, self.robot_radius = float(grid_cell), float(robot_radius)
         self.plan_clearance = float(plan_clearance)
         self.replan_distance, self.goal_tolerance = float(replan_distance), float(goal_tolerance)
         self.approach_radius = float(approach_radius)
+        self.carrot_level = float(carrot_level)
+        self.stall_time, self.stall_distance, self.max_stalls = float(stall_time), float(stall_distance), max_stalls
         self.rng = np.random.default_rng(seed)
-        self.K = clf.lqr_gain(model, clf.lqr(model))       # the hold: LQR with Q = I, R = I
+        self.P = clf.lqr(model)                             # the hold and the carrot law: LQR with Q = I, R = I
+        self.K = clf.lqr_gain(model, self.P)
         self.goal = None
-        self.route = None
-        self.route_points = None
+        self.route = self.route_points = self.path = None
+        self.clearance_used = None
         self._retry_in = 0
         self.set_world(world)
 
     def set_world(self, world):
-        self.grid = OccupancyGrid(world, self.grid_cell, self.robot_radius + self.plan_clearance)
-        self.route, self._retry_in = None, 0
+        self.world = world
+        self._grids = {}
+        self.grid = self._grid(self.plan_clearance)
+        self._forget_route()
 
     def set_goal(self, goal):
         self.goal = np.asarray(goal, float)
-        self.route, self._retry_in = None, 0
+        self._forget_route()
+
+    def _forget_route(self):
+        self.route = self.route_points = self.path = None
+        self._retry_in, self._stalls, self._avoid, self._stuck = 0, 0, [], False
+        self._best_s = self._best_t = None
+
+    def clearances(self):
+        """The clearances tried in turn: plan_clearance, halved while above 5 cm, then 0."""
+        c, out = self.plan_clearance, []
+        while c > 0.05:
+            out.append(c)
+            c /= 2
+        return out + [0.0]
+
+    def _grid(self, clearance):
+        if clearance not in self._grids:
+            self._grids[clearance] = OccupancyGrid(self.world, self.grid_cell, self.robot_radius + clearance)
+        return self._grids[clearance]
+
+    def _free_cell_near(self, grid, point):
+        """The free cell nearest `point`, if it lies within a cell and a half of it (a cell farther
+        could be across a wall)."""
+        cell = grid.nearest_free(grid.cell_of(point))
+        if cell is None or np.linalg.norm(grid.centre(cell) - point) > 1.5 * grid.cell * math.sqrt(len(cell)):
+            return None
+        return cell
 
     def plan(self, position):
-        """Route from `position` to the goal; False when there is none."""
-        start = self.grid.nearest_free(self.grid.cell_of(position))
-        goal = self.grid.nearest_free(self.grid.cell_of(self.goal))
-        path = astar(self.grid, start, goal) if start is not None and goal is not None else None
-        self.route = path
-        self.route_points = None if path is None else np.array([self.grid.centre(c) for c in path])
-        return path is not None
+        """Route from `position` to the goal at the largest clearance that has one; False when none has."""
+        self.route = self.route_points = self.path = None
+        for clearance in self.clearances():
+            grid = self._grid(clearance)
+            if self._avoid:
+                grid = self._with_avoided(grid)
+            start, goal = self._free_cell_near(grid, position), self._free_cell_near(grid, self.goal)
+            if start is None or goal is None:
+                continue
+            if self.nominal == 'path_following':
+                path = astar_diagonal(grid, start, goal, self.ASTAR_WEIGHT)
+            else:
+                path = astar(grid, start, goal)
+            if path is None:
+                continue
+            self.route, self.grid, self.clearance_used = path, grid, clearance
+            self.route_points = np.array([grid.centre(c) for c in path])
+            if self.nominal == 'path_following':
+                self.route_points = shortcut(grid, np.vstack([position, self.route_points[1:-1], self.goal]))
+            self.path = Route(self.route_points)
+            return True
+        self.clearance_used = None
+        return False
+
+    def _with_avoided(self, grid):
+        """A copy of `grid` with the places the robot stalled at blocked."""
+        out = OccupancyGrid.__new__(OccupancyGrid)
+        out.__dict__.update(grid.__dict__)
+        out.blocked = grid.blocked.copy()
+        centres = grid.origin + (np.indices(grid.shape).reshape(len(grid.shape), -1).T + 0.5) * grid.cell
+        for point, radius in self._avoid:
+            near = np.linalg.norm(centres - point, axis=1) <= radius
+            out.blocked.reshape(-1)[near] = True
+        return out
 
     def hold(self, x, q):
         """LQR hold of state x at position q, clipped to the input box."""
-        u = self.model.u_eq - self.K @ (x - self.model.equilibrium(q))
-        return np.clip(u, self.model.u_min, self.model.u_max)
+        return clf.lqr_law(self.model, self.K, x, q)
 
-    def command(self, x):
-        """NominalCommand for state x (n,)."""
+    def command(self, x, t=None):
+        """NominalCommand for state x (n,) at time t (s; None: no progress monitor)."""
         p = x[list(self.model.position_index)]
         if self.goal is None:
             return NominalCommand(self.hold(x, p), 'no_goal', False)
@@ -195,20 +365,78 @@ class NominalPlanner:
         if to_goal <= max(self.goal_tolerance, self.approach_radius):
             status = 'at_goal' if to_goal <= self.goal_tolerance else 'approach'
             return NominalCommand(self.hold(x, self.goal), status, False)
+        if self._stuck:
+            return NominalCommand(self.hold(x, p), 'stuck', False)
         replanned = False
-        if self.route is None or np.min(np.linalg.norm(self.route_points - p, axis=1)) > self.replan_distance:
+        if self.route is None or self._off_route(p) > self.replan_distance or self._stalled(p, t):
+            if self._stuck:
+                return NominalCommand(self.hold(x, p), 'stuck', True)
             if self._retry_in > 0:               # a search just failed: do not repeat it every call
                 self._retry_in -= 1
                 return NominalCommand(self.model.u_eq.copy(), 'no_route', False)
             replanned = True
             if not self.plan(p):
+                if self._avoid:                  # the only routes pass where it stalled
+                    self._stuck = True
+                    return NominalCommand(self.hold(x, p), 'stuck', True)
                 self._retry_in = self.RETRY_CALLS
                 return NominalCommand(self.model.u_eq.copy(), 'no_route', True)
+            self._best_s, self._best_t = None, t
+        if self.nominal == 'bang_bang':
+            return NominalCommand(self._bang_bang(p), 'following', replanned)
+        return NominalCommand(self.hold(x, self._carrot(x, p)), 'following', replanned)
+
+    def _off_route(self, p):
+        """How far p is from the route: from its nearest point for the bang-bang's cell route (as the
+        paper's planner measured it), from the polyline for the path-following one."""
+        if self.nominal == 'bang_bang':
+            return float(np.min(np.linalg.norm(self.route_points - p, axis=1)))
+        return self.path.project(p)[1]
+
+    def _stalled(self, p, t):
+        """Progress monitor: True (once per stall) when the robot's place along the route has not
+        advanced by stall_distance for stall_time; it then avoids the route just ahead."""
+        if t is None or self.stall_time <= 0:
+            return False
+        s = self.path.project(p)[0]
+        if self._best_s is None or s >= self._best_s + self.stall_distance or self._best_t is None:
+            self._best_s, self._best_t = s, t
+            return False
+        if t - self._best_t < self.stall_time:
+            return False
+        self._stalls += 1
+        if self._stalls > self.max_stalls:
+            self._stuck = True
+            return True
+        lo, hi = self.AVOID_AHEAD
+        ahead = self.path.at(s + 0.5 * (lo + hi))
+        self._avoid.append((ahead, 0.5 * (hi - lo)))
+        return True
+
+    def _bang_bang(self, p):
+        """(21)/(25) toward the route point after the nearest (the goal after the last)."""
         nearest = int(np.argmin(np.linalg.norm(self.route_points - p, axis=1)))
         target = self.route_points[min(nearest + 1, len(self.route_points) - 1)]
         if nearest == len(self.route_points) - 1:
             target = self.goal
         delta = target - p
         axis = int(np.argmax(np.abs(delta)))
-        return NominalCommand(bang_bang(self.model, axis, 1 if delta[axis] >= 0 else -1, self.rng),
-                              'following', replanned)
+        return self.model.bang_bang(axis, 1 if delta[axis] >= 0 else -1, self.rng)
+
+    def _carrot(self, x, p):
+        """The point of the route farthest ahead of the robot (up to 6 m) with V(x - x_eq(carrot)) within
+        carrot_level and a straight line to it from the robot's place on the route that clears the cubes by
+the robot radius, all the way
+        there: the law toward it neither outruns the level set nor cuts a corner into a cube."""
+        s = self.path.project(p)[0]
+        here = carrot = self.path.at(s)
+        cubes = self._grid(0.0)                  # the cubes inflated by the robot radius only
+        for lead in self.CARROT_STEPS[1:]:
+            point = self.path.at(s + lead)
+            y = x - self.model.equilibrium(point)
+            if 0.5 * y @ self.P @ y > self.carrot_level or not segment_free(cubes, here, point):
+                break
+            carrot = point
+            if s + lead >= self.path.length:
+                break
+        return carrot

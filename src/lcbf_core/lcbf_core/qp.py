@@ -51,13 +51,13 @@ class ProxsuiteQP:
     default relative gap tolerance the point is only good to ~1e-7.
     """
 
-    def __init__(self, m, n_constraints=1, eps=1e-10, max_iter=1000):
+    def __init__(self, m, eps=1e-10, max_iter=1000):
         import proxsuite
         self._proxsuite = proxsuite
-        self.m, self.n_constraints, self.eps, self.max_iter = m, n_constraints, eps, max_iter
+        self.m, self.eps, self.max_iter = m, eps, max_iter
 
     def solve(self, u_nom, A, beta, u_min, u_max):
-        """Returns (u, feasible). A (n_constraints, m) or (m,), beta (n_constraints,) or float."""
+        """Returns (u, feasible). A (J, m) or (m,), beta (J,) or float: any number J of constraints."""
         A = np.atleast_2d(np.asarray(A, float))
         beta = np.atleast_1d(np.asarray(beta, float))
         qp = self._proxsuite.proxqp.dense.QP(self.m, 0, A.shape[0] + self.m)

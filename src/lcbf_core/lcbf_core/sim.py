@@ -37,6 +37,7 @@ class ScenarioResult:
     def summary(self):
         statuses = np.array(self.status)
         return {
+            'no_route': False,
             'reached_goal': bool(self.reached_goal),
             'collided': bool(self.collided),
             'left_map': bool(self.left_map),
@@ -77,7 +78,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     for i in range(n_steps):
         t = i * control_period
         measured = history[0] + rng.normal(size=model.n) * noise if noise > 0 else history[0]
-        u_nom = planner.command(measured).u
+        u_nom = planner.command(measured, t).u
         t0 = time.perf_counter()
         out = safety.step(t, measured, u_nom)
         rows['ms'].append((time.perf_counter() - t0) * 1e3)

@@ -4,6 +4,12 @@ import itertools
 import numpy as np
 
 
+def cube_gaps(delta, half):
+    """Per-axis gap from a point to an axis-aligned cube, max(|delta| - half, 0) (broadcasting): delta is
+    centre - point (..., k), half the half-edge.  Its norm is the Euclidean distance (0 inside)."""
+    return np.maximum(np.abs(delta) - half, 0.0)
+
+
 class CubeWorld:
     """N cubes in k = 2 or 3 dimensions: centres (N, k) and edge lengths (N,), in metres.
 
@@ -48,11 +54,6 @@ class CubeWorld:
 
     def __len__(self):
         return len(self.sizes)
-
-    @classmethod
-    def from_yaml(cls, path):
-        from .maps import load_map
-        return load_map(path)
 
     def keys(self, start=0, stop=None):
         """Hashable identity of each cube (centre and size) of start:stop, for diffing two maps."""
@@ -100,5 +101,14 @@ class CubeWorld:
     def _distance_to(self, points, idx):
         if len(idx) == 0:
             return np.full(len(points), np.inf)
-        gap = np.abs(points[:, None, :] - self.centers[idx][None]) - self.sizes[idx][None, :, None] / 2
-        return np.linalg.norm(np.maximum(gap, 0.0), axis=2).min(axis=1)
+        gap = cube_gaps(points[:, None, :] - self.centers[idx][None], self.sizes[idx][None, :, None] / 2)
+        return np.linalg.norm(gap, axis=2).min(axis=1)
+
+    def nearest_points(self, p, radius):
+        """(indices (J,), nearest points (J, k), distances (J,)) of the cubes within `radius` of point p (k,)."""
+        idx = self.query_box(p, p, radius)
+        c, half = self.centers[idx], self.sizes[idx, None] / 2
+        nearest = np.clip(p, c - half, c + half)
+        dist = np.linalg.norm(p - nearest, axis=1)
+        keep = dist <= radius
+        return idx[keep], nearest[keep], dist[keep]

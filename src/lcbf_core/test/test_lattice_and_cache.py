@@ -4,6 +4,7 @@ import pytest
 
 from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
 from lcbf_core.dcache import DCache
+from lcbf_core.lattice import Lattice
 from lcbf_core.margin import BoxMargin
 from lcbf_core.reference import candidates
 
@@ -50,12 +51,19 @@ def test_candidates_match_brute_force(fixture, request, random_world):
 
 
 def test_lattice_is_world_fixed(uav):
+    """The candidates are world-fixed multiples of dq: moving the state by whole steps moves the box by as
+    many indices with the same values; moving it by a fraction of a step changes the values (a lattice
+    that followed the robot would give the same ones)."""
     model, P = uav
-    filt = LyapunovCBFFilter(model, P, CubeWorld(np.zeros((0, 3)), np.zeros(0)))
-    for shift in np.linspace(0, 1, 7):
-        out = filt.step(0.0, model.equilibrium([shift, 0.3, -0.1]), model.u_eq)
-        filt.reset()
-        np.testing.assert_allclose(out.q / 0.2, np.round(out.q / 0.2), atol=1e-12)
+    lattice = Lattice(P, model.T, 1.5, 0.2)
+    x = model.equilibrium([0.05, 0.3, -0.1])
+    box = lattice.box(x)
+    whole = lattice.box(x + model.T @ np.array([0.6, -0.4, 0.2]))          # +3, -2, +1 steps
+    np.testing.assert_array_equal(whole.lo, box.lo + [3, -2, 1])
+    np.testing.assert_array_equal(whole.hi, box.hi + [3, -2, 1])
+    np.testing.assert_allclose(whole.values, box.values, atol=1e-9)
+    part = lattice.box(x + model.T @ np.array([0.07, 0.0, 0.0]))
+    assert part.values.shape != box.values.shape or not np.allclose(part.values, box.values, atol=1e-3)
 
 
 def test_cache_equals_uncached_computation(uav, random_world):

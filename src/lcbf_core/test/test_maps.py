@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import yaml
 
-from lcbf_core import CubeWorld, MapError
+from lcbf_core import MapError
 from lcbf_core.maps import check_free, load_map
 
 GOOD = {'frame_id': 'map', 'bounds': {'min': [0, 0, 0], 'max': [10, 10, 10]},
@@ -21,7 +21,7 @@ def test_shipped_maps_load():
     maps = sorted((pathlib.Path(__file__).resolve().parents[3] / 'config' / 'maps').glob('*.yaml'))
     assert len(maps) >= 4
     for path in maps:
-        world = CubeWorld.from_yaml(path)
+        world = load_map(path)
         assert len(world) > 0 and world.bounds is not None
 
 

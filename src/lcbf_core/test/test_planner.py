@@ -1,11 +1,13 @@
-"""Grid A* against breadth-first search, and the bang-bang nominals (21) and (25)."""
+"""Grid A* against breadth-first search and Dijkstra, the bang-bang nominals (21) and (25), the any-angle
+route, the clearance that degrades and the progress monitor."""
+import itertools
 from collections import deque
 
 import numpy as np
 import pytest
 
 from lcbf_core import CubeWorld, models
-from lcbf_core.planner import NominalPlanner, OccupancyGrid, astar, bang_bang
+from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, astar
 
 
 def bfs_length(blocked, start, goal):
@@ -63,21 +65,21 @@ def test_occupancy_inflates_by_radius():
 def test_bang_bang_tables():
     planar = models.get('planar_two_rotor')
     rng = np.random.default_rng(0)
-    assert bang_bang(planar, 1, 1, rng).tolist() == [2, 2]      # up
-    assert bang_bang(planar, 1, -1, rng).tolist() == [0, 0]     # down
-    assert bang_bang(planar, 0, 1, rng).tolist() == [2, 0]      # right
-    assert bang_bang(planar, 0, -1, rng).tolist() == [0, 2]     # left
+    assert planar.bang_bang(1, 1, rng).tolist() == [2, 2]      # up
+    assert planar.bang_bang(1, -1, rng).tolist() == [0, 0]     # down
+    assert planar.bang_bang(0, 1, rng).tolist() == [2, 0]      # right
+    assert planar.bang_bang(0, -1, rng).tolist() == [0, 2]     # left
     uav = models.get('uav10')
     ten, five = np.deg2rad(10), np.deg2rad(5)
-    up = bang_bang(uav, 2, 1, rng)
+    up = uav.bang_bang(2, 1, rng)
     assert up[2] == pytest.approx(1.5 * 9.81) and abs(up[0]) <= five and abs(up[1]) <= five
-    assert bang_bang(uav, 2, -1, rng)[2] == pytest.approx(0.5 * 9.81)
-    fwd = bang_bang(uav, 0, 1, rng)
+    assert uav.bang_bang(2, -1, rng)[2] == pytest.approx(0.5 * 9.81)
+    fwd = uav.bang_bang(0, 1, rng)
     assert fwd[0] == pytest.approx(ten) and fwd[2] == pytest.approx(9.81 / 0.91) and abs(fwd[1]) <= five
-    assert bang_bang(uav, 0, -1, rng)[0] == pytest.approx(-ten)
-    assert bang_bang(uav, 1, 1, rng)[1] == pytest.approx(ten)
-    assert bang_bang(uav, 1, -1, rng)[1] == pytest.approx(-ten)
-    deltas = np.array([bang_bang(uav, 0, 1, rng)[1] for _ in range(2000)])
+    assert uav.bang_bang(0, -1, rng)[0] == pytest.approx(-ten)
+    assert uav.bang_bang(1, 1, rng)[1] == pytest.approx(ten)
+    assert uav.bang_bang(1, -1, rng)[1] == pytest.approx(-ten)
+    deltas = np.array([uav.bang_bang(0, 1, rng)[1] for _ in range(2000)])
     assert deltas.min() >= -five and deltas.max() <= five and deltas.std() > 0.5 * five / np.sqrt(3)
 
 
@@ -86,7 +88,7 @@ def test_seeded_nominal_repeats_exactly():
     world = CubeWorld([[5.0, 5.0, 5.0]], [2.0], bounds=([0, 0, 0], [10, 10, 10]))
     runs = []
     for _ in range(2):
-        planner = NominalPlanner(uav, world, seed=42)
+        planner = NominalPlanner(uav, world, seed=42, nominal='bang_bang')
         planner.set_goal([9, 9, 9])
         runs.append([planner.command(uav.equilibrium([1, 1, 1])).u for _ in range(20)])
     np.testing.assert_array_equal(runs[0], runs[1])
@@ -144,7 +146,7 @@ def test_the_approach_settles_at_the_goal_where_the_bang_bang_orbits():
     world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [20, 20, 20]))
 
     def fly(approach_radius):
-        planner = NominalPlanner(uav, world, approach_radius=approach_radius, seed=3)
+        planner = NominalPlanner(uav, world, approach_radius=approach_radius, seed=3, nominal='bang_bang')
         planner.set_goal([10, 10, 10])
         x = uav.equilibrium([7, 10, 10])
         for _ in range(3000):                 # 30 s at the 10 ms switch period, 1 ms RK4
@@ -160,14 +162,116 @@ def test_the_approach_settles_at_the_goal_where_the_bang_bang_orbits():
     assert distance > 0.5 or speed > 0.1, (distance, speed)
 
 
+@pytest.mark.timing
 def test_planning_a_30m_map_is_fast_enough():
     """Generous sanity bound only; the 100 ms p95 target lives in make bench."""
-    import time
-    from lcbf_core.maps import load_map
     import pathlib
+    import time
+
+    from lcbf_core.maps import load_map
     world = load_map(pathlib.Path(__file__).resolve().parents[3] / 'config/maps/uav3d_cluttered_a.yaml')
     planner = NominalPlanner(models.get('uav10'), world)
     planner.set_goal([27, 27, 27])
     t0 = time.perf_counter()
     assert planner.plan(np.array([2.0, 2.0, 2.0]))
     assert time.perf_counter() - t0 < 5.0
+
+
+def dijkstra_length(grid, start, goal):
+    """The slow reference: Dijkstra over every allowed 8/26-connected move (scipy), in cells."""
+    import scipy.sparse
+    import scipy.sparse.csgraph
+
+    from lcbf_core.planner import diagonal_moves
+    index = np.arange(grid.blocked.size).reshape(grid.shape)
+    rows, cols, costs = [], [], []
+    for cell in np.argwhere(~grid.blocked):
+        cell = tuple(cell)
+        for offset, length, swept in diagonal_moves(len(cell)):
+            cells = [tuple(c + o for c, o in zip(cell, sub)) for sub in swept]
+            if all(all(0 <= v < m for v, m in zip(c, grid.shape)) and not grid.blocked[c] for c in cells):
+                rows.append(index[cell])
+                cols.append(index[tuple(c + o for c, o in zip(cell, offset))])
+                costs.append(length)
+    graph = scipy.sparse.csr_matrix((costs, (rows, cols)), shape=(grid.blocked.size,) * 2)
+    return scipy.sparse.csgraph.dijkstra(graph, indices=index[start])[index[goal]]
+
+
+@pytest.mark.parametrize('k', [2, 3])
+def test_diagonal_astar_is_as_short_as_dijkstra_and_cuts_no_corner(k):
+    from lcbf_core.planner import astar_diagonal
+    rng = np.random.default_rng(k)
+    for trial in range(6):
+        grid = FakeGrid(rng.random((12,) * k) < 0.3)
+        free = np.argwhere(~grid.blocked)
+        start, goal = (tuple(int(v) for v in free[i]) for i in rng.choice(len(free), 2, replace=False))
+        path = astar_diagonal(grid, start, goal)
+        reference = dijkstra_length(grid, start, goal)
+        if path is None:
+            assert np.isinf(reference)
+            continue
+        steps = np.diff(np.array(path), axis=0)
+        assert np.all(np.abs(steps) <= 1) and np.all(np.any(steps != 0, axis=1))
+        for a, step in zip(path, steps):          # every cell a move sweeps is free
+            for sub in itertools.product(*[(0, s) if s else (0,) for s in step]):
+                assert not grid.blocked[tuple(np.array(a) + sub)]
+        assert np.linalg.norm(steps, axis=1).sum() == pytest.approx(reference)
+        weighted = np.diff(np.array(astar_diagonal(grid, start, goal, 1.2)), axis=0)
+        assert reference - 1e-9 <= np.linalg.norm(weighted, axis=1).sum() <= 1.2 * reference + 1e-9
+
+
+def test_any_angle_route_is_near_the_straight_line_and_stays_free():
+    uav = models.get('uav10')
+    world = CubeWorld([[10.0, 10.0, 10.0]], [4.0], bounds=([0, 0, 0], [20, 20, 20]))
+    planner = NominalPlanner(uav, world)
+    planner.set_goal([18, 17, 16])
+    assert planner.plan(np.array([1.0, 2.0, 3.0]))
+    straight = np.linalg.norm(np.array([18, 17, 16]) - [1, 2, 3])
+    assert planner.path.length <= 1.05 * straight
+    old = NominalPlanner(uav, world, nominal='bang_bang')
+    old.set_goal([18, 17, 16])
+    old.plan(np.array([1.0, 2.0, 3.0]))
+    assert Route(old.route_points).length >= 1.5 * straight     # the 6-connected staircase
+    points = np.concatenate([np.linspace(a, b, 50) for a, b in zip(planner.route_points[:-1],
+                                                                   planner.route_points[1:])])
+    assert world.distance(points).min() >= planner.robot_radius + planner.clearance_used - 0.5 * np.sqrt(3) * 0.5
+
+
+def passage_world(k, width):
+    """A wall of 0.5 m cubes across x = 10 of a 20 m map with one square window `width` (a multiple of
+    0.5 m) wide at its middle."""
+    centers = [[10.0, *c] for c in itertools.product(*[np.arange(0.25, 20, 0.5)] * (k - 1))
+               if not all(abs(v - 10.0) < width / 2 for v in c)]
+    return CubeWorld(centers, [0.5] * len(centers), bounds=([0.0] * k, [20.0] * k))
+
+
+@pytest.mark.parametrize('k', [2, 3])
+def test_a_narrow_passage_is_planned_at_a_smaller_clearance_and_says_so(k):
+    model = models.get('uav10' if k == 3 else 'planar_two_rotor')
+    planner = NominalPlanner(model, passage_world(k, 1.0), grid_cell=0.25)
+    planner.set_goal([18.0] + [10.0] * (k - 1))
+    assert planner.plan(np.array([2.0] + [10.0] * (k - 1)))
+    assert planner.clearance_used < planner.plan_clearance
+    assert planner.clearances()[0] == 0.5 and planner.clearances()[-1] == 0.0
+    walled = NominalPlanner(model, passage_world(k, 0.0), grid_cell=0.25)
+    walled.set_goal([18.0] + [10.0] * (k - 1))
+    assert not walled.plan(np.array([2.0] + [10.0] * (k - 1))) and walled.clearance_used is None
+
+
+def test_no_progress_replans_around_the_place_then_reports_stuck():
+    uav = models.get('uav10')
+    world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [20, 20, 20]))
+    planner = NominalPlanner(uav, world, stall_time=2.0, max_stalls=2)
+    planner.set_goal([18, 10, 10])
+    x = uav.equilibrium([2, 10, 10])            # held in place, as at a gap the filter will not pass
+    statuses = [(t, planner.command(x, t)) for t in np.arange(0.0, 12.0, 0.1)]
+    replans = [t for t, cmd in statuses if cmd.replanned]
+    assert replans[0] == 0.0 and len(replans) >= 3
+    assert replans[1] == pytest.approx(2.0, abs=0.11) and planner._avoid
+    assert statuses[-1][1].status == 'stuck'
+    np.testing.assert_allclose(statuses[-1][1].u, planner.hold(x, x[[0, 4, 8]]))
+    moving = NominalPlanner(uav, world, stall_time=2.0)
+    moving.set_goal([18, 10, 10])
+    for i, t in enumerate(np.arange(0.0, 12.0, 0.1)):
+        cmd = moving.command(uav.equilibrium([2 + 0.1 * i, 10, 10]), t)       # 1 m/s along the route
+        assert cmd.status == 'following' and (not cmd.replanned or t == 0.0)

@@ -97,7 +97,7 @@ def test_proxsuite_backend_is_selectable():
 
 
 def test_proxsuite_handles_several_constraints():
-    qp = ProxsuiteQP(2, n_constraints=2)
+    qp = ProxsuiteQP(2)
     u, solved = qp.solve(np.zeros(2), np.array([[1.0, 0.0], [0.0, 1.0]]), np.array([0.5, 0.25]),
                          -np.ones(2), np.ones(2))
     assert solved

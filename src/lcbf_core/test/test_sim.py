@@ -1,5 +1,7 @@
 """RK4 accuracy, the scenario runner's collision check, and short closed-loop flights."""
+import itertools
 import json
+import pathlib
 
 import numpy as np
 import pytest
@@ -49,7 +51,7 @@ def test_collision_is_detected_without_a_filter():
     push = np.array([np.deg2rad(10), 0.0, model.u_eq[2]])
 
     class Straight:
-        def command(self, x):
+        def command(self, x, t=None):
             class C:
                 u = push
             return C
@@ -120,3 +122,42 @@ def test_start_inside_obstacle_is_refused(tmp_path, capsys):
                      '--out', str(tmp_path / 'o')])
     assert code == 2
     assert 'start [5.0, 5.0, 5.0] lies inside an obstacle' in capsys.readouterr().err
+
+
+def passage_map(tmp_path, k, width):
+    """A wall of 0.5 m cubes across x = 10 of a 20 m map with a square window `width` wide in its middle."""
+    centers = [[10.0, *c] for c in itertools.product(*[np.arange(0.25, 20, 0.5).tolist()] * (k - 1))
+               if not all(abs(v - 10.0) < width / 2 for v in c)]
+    data = {'bounds': {'min': [0.0] * k, 'max': [20.0] * k},
+            'obstacles': [{'center': c, 'size': 0.5} for c in centers]}
+    path = tmp_path / f'passage{k}.yaml'
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def lcbf_sim(tmp_path, config, k, world, start, goal, *extra):
+    cfg = pathlib.Path(__file__).resolve().parents[3] / 'config' / config
+    out = tmp_path / 'out'
+    argv = ['--config', str(cfg), '--map', str(world), '--start', *map(str, start), '--goal', *map(str, goal),
+            '--out', str(out), *extra]
+    return cli.main(argv), json.loads((out / 'summary.json').read_text())
+
+
+@pytest.mark.parametrize('config, k', [('planar_sim.yaml', 2), ('uav3d_sim.yaml', 3)])
+def test_a_1_m_passage_is_crossed(tmp_path, config, k, capsys):
+    """The robot is 0.4 m across: no route at plan_clearance 0.5 m, one at a smaller clearance."""
+    code, summary = lcbf_sim(tmp_path, config, k, passage_map(tmp_path, k, 1.0), [4.0] + [10.0] * (k - 1),
+                             [16.0] + [10.0] * (k - 1), '--duration', '60')
+    err = capsys.readouterr().err
+    print(err, summary)
+    assert code == 0 and 'no route at plan_clearance 0.5 m' in err
+    assert summary['reached_goal'] and not summary['collided'] and summary['min_clearance_m'] > 0
+
+
+def test_a_walled_in_goal_exits_3_with_one_line_and_no_route(tmp_path, capsys):
+    code, summary = lcbf_sim(tmp_path, 'planar_sim.yaml', 2, passage_map(tmp_path, 2, 0.0), [4.0, 10.0],
+                             [16.0, 10.0])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 3 and summary['no_route'] is True and not summary['reached_goal']
+    assert len(err) == 1 and err[0].startswith('lcbf-sim: error: no route from [4.0, 10.0] to [16.0, 10.0]')
+    assert '0.5 m down to 0 m' in err[0]

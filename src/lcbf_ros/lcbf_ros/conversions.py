@@ -1,13 +1,7 @@
 """The one place where model vectors meet ROS messages (REP-103 ENU, REP-105 map -> base_link).
 
-State <-> nav_msgs/Odometry, per model:
-  uav10 [px, vx, thx, wx, py, vy, thy, wy, pz, vz]: position (px, py, pz); thx tilts the thrust
-    toward +x (pitch = thx), thy toward +y (roll = -thy); the model's rate states go in
-    twist.angular = (-wy, wx, 0) so the mapping is exact both ways.
-  planar_two_rotor [px, vx, py, vy, theta, omega]: the vertical plane x-z, position (px, 0, py),
-    pitch = theta, twist.angular.y = omega.
-  tello_translational, velocity_setpoint [px, vx, py, vy, pz, vz]: position and velocity; level attitude
-    (the odometry's yaw is not a state: yaw_of() reads it for commands in base_link).
+State <-> nav_msgs/Odometry through the model's RigidBody (models.py says, per model, which state is
+which pose; yaw is no state: yaw_of() reads it for commands in base_link).
 twist.linear is the velocity in base_link (the Odometry convention): R' v.  The mapping is exact
 both ways for tilts below 90 degrees.
 
@@ -24,11 +18,11 @@ from nav_msgs.msg import Odometry, Path
 from visualization_msgs.msg import Marker, MarkerArray
 
 from lcbf_core import CubeWorld
+from lcbf_core.models import RigidBody
 
 from .marker_cdr import MapMarker, read_marker_array
 
 ENU_AXES = {2: (0, 2), 3: (0, 1, 2)}      # model position axis -> ENU axis
-VELOCITY_TRACKING = ('tello_translational', 'velocity_setpoint')      # [px, vx, py, vy, pz, vz], level
 
 
 def quaternion_from_rpy(roll, pitch, yaw=0.0):
@@ -55,32 +49,8 @@ def rotation(roll, pitch, yaw=0.0):
                      [-sp, cp * sr, cp * cr]])
 
 
-def _split(model, x):
-    """(position ENU (3,), velocity ENU (3,), roll, pitch, angular (3,)) of state x."""
-    if model.name == 'uav10':
-        px, vx, thx, wx, py, vy, thy, wy, pz, vz = x
-        return np.array([px, py, pz]), np.array([vx, vy, vz]), -thy, thx, np.array([-wy, wx, 0.0])
-    if model.name == 'planar_two_rotor':
-        px, vx, py, vy, theta, omega = x
-        return np.array([px, 0.0, py]), np.array([vx, 0.0, vy]), 0.0, theta, np.array([0.0, omega, 0.0])
-    if model.name in VELOCITY_TRACKING:
-        px, vx, py, vy, pz, vz = x
-        return np.array([px, py, pz]), np.array([vx, vy, vz]), 0.0, 0.0, np.zeros(3)
-    raise ValueError(f'no Odometry mapping for model {model.name!r}')
-
-
-def _join(model, p, v, roll, pitch, w):
-    if model.name == 'uav10':
-        return np.array([p[0], v[0], pitch, w[1], p[1], v[1], -roll, -w[0], p[2], v[2]])
-    if model.name == 'planar_two_rotor':
-        return np.array([p[0], v[0], p[2], v[2], pitch, w[1]])
-    if model.name in VELOCITY_TRACKING:
-        return np.array([p[0], v[0], p[1], v[1], p[2], v[2]])
-    raise ValueError(f'no Odometry mapping for model {model.name!r}')
-
-
 def state_to_odom(model, x, stamp, frame_id='map', child_frame_id='base_link'):
-    p, v, roll, pitch, w = _split(model, np.asarray(x, float))
+    p, v, roll, pitch, w = model.body(np.asarray(x, float))
     msg = Odometry()
     msg.header.stamp = stamp
     msg.header.frame_id = frame_id
@@ -112,7 +82,7 @@ def odom_to_state(model, msg):
     p = np.array([pose.position.x, pose.position.y, pose.position.z])
     v = rotation(roll, pitch) @ np.array([twist.linear.x, twist.linear.y, twist.linear.z])
     w = np.array([twist.angular.x, twist.angular.y, twist.angular.z])
-    return _join(model, p, v, roll, pitch, w)
+    return model.state(RigidBody(p, v, roll, pitch, w))
 
 
 def yaw_of(msg):

@@ -8,8 +8,13 @@ submitted and yields the GIL instead.
 """
 import time
 
-from rclpy.executors import (ConditionReachedException, ExternalShutdownException, MultiThreadedExecutor,
-                             ShutdownException, TimeoutException)
+from rclpy.executors import (
+    ConditionReachedException,
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    ShutdownException,
+    TimeoutException,
+)
 
 
 class QueuedTaskSafeExecutor(MultiThreadedExecutor):

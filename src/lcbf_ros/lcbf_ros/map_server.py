@@ -15,8 +15,9 @@ from lcbf_core import CubeWorld
 from lcbf_core.factory import world_from
 
 from .conversions import from_enu, world_to_markers
-from .node_params import declare, params_file_dir, spin_node
+from .node_params import declare, params_file_dir
 from .qos import LATCHED, NEWEST
+from .spin import spin_node
 
 
 class MapServer(Node):
@@ -52,9 +53,7 @@ class MapServer(Node):
     def reveal(self):
         if self.position is None or not np.all(np.isfinite(self.position)):
             return
-        near = self.world.query_box(self.position, self.position, self.params['reveal_radius'])
-        gap = np.maximum(np.abs(self.world.centers[near] - self.position) - self.world.sizes[near, None] / 2, 0)
-        near = near[np.linalg.norm(gap, axis=1) <= self.params['reveal_radius']]
+        near, _, _ = self.world.nearest_points(self.position, self.params['reveal_radius'])
         if not np.all(self.revealed[near]):
             self.revealed[near] = True
             self.publish(self.revealed)

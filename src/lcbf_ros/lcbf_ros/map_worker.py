@@ -14,7 +14,6 @@ from lcbf_core.dcache import changed_cubes
 from .conversions import world_from_markers
 from .marker_cdr import read_marker_array
 
-
 PIECE = 5000        # cubes diffed between two chances for the control loop to run
 
 

@@ -1,11 +1,13 @@
-"""planner: A* over map/obstacles from odom to goal_pose, publishing the paper's bang-bang
-nominal every command_period (cmd/nominal, or cmd_vel_nominal for a velocity model: lcbf_ros.commands)
-and the route on planner/path.
+"""planner: A* over map/obstacles from odom to goal_pose, publishing the nominal every command_period
+(cmd/nominal, or cmd_vel_nominal for a velocity model: lcbf_ros.commands) and the route on planner/path.
+The nominal is `nominal`: path_following (default) or the paper's bang_bang (lcbf_core.planner).
 
-It replans when the robot leaves the route or the map changes, and reports "no route" on
-/diagnostics (the nominal is then the hover input).  replan_distance, goal_tolerance and
-approach_radius apply live.  Without a goal it holds the current
-position with an LQR law (Q = I, R = I).
+It replans when the robot leaves the route, makes no progress along it for stall_time, or the map
+changes.  A route found only below plan_clearance is reported (WARN, with the clearance used); no
+route at any clearance, or "stuck" after max_stalls replans, is an ERROR on /diagnostics and the
+nominal is then the hover input (the LQR hold where it is, when stuck).  replan_distance,
+goal_tolerance, approach_radius, carrot_level and the stall parameters apply live.  Without a goal
+it holds the current position with an LQR law (Q = I, R = I).
 """
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -17,8 +19,12 @@ from lcbf_core.factory import make_planner, model_from
 
 from . import commands, diagnostics
 from .conversions import from_enu, odom_to_state, receive_map, route_to_path, yaw_of
-from .node_params import declare, spin_node
+from .node_params import declare
 from .qos import GOAL, LATCHED, NEWEST
+from .spin import spin_node
+
+LIVE = ('replan_distance', 'goal_tolerance', 'approach_radius', 'carrot_level', 'stall_time', 'stall_distance',
+        'max_stalls')
 
 
 class PlannerNode(Node):
@@ -59,7 +65,7 @@ class PlannerNode(Node):
             self.planner.set_goal(self.goal)
 
     def apply_parameter(self, name, value):
-        if self.planner is not None and name in ('replan_distance', 'goal_tolerance', 'approach_radius'):
+        if self.planner is not None and name in LIVE:
             setattr(self.planner, name, value)
 
     def on_odom(self, msg):
@@ -102,13 +108,21 @@ class PlannerNode(Node):
             return self.diag.report(diagnostics.WARN, 'no map yet')
         if self.x is None or not np.all(np.isfinite(self.x)):
             return self.diag.report(diagnostics.WARN, 'no valid state yet')
-        cmd = self.planner.command(self.x)
+        cmd = self.planner.command(self.x, self.get_clock().now().nanoseconds * 1e-9)
         self.cmd_pub.publish(cmd.u, self.x_stamp, self.yaw)
         if cmd.replanned and self.planner.route is not None:
             self.path_pub.publish(route_to_path(self.planner.model.k, self.planner.route_points,
                                                 self.get_clock().now().to_msg()))
+        clearance = self.planner.clearance_used
         if cmd.status == 'no_route':
-            self.diag.report(diagnostics.ERROR, 'no route to the goal: hover')
+            self.diag.report(diagnostics.ERROR, f"no route to the goal at any clearance from "
+                             f"{self.params['plan_clearance']} m down to 0 m: hover")
+        elif cmd.status == 'stuck':
+            self.diag.report(diagnostics.ERROR, f"stuck: no progress along the route after "
+                             f"{self.params['max_stalls']} replans: holding position")
+        elif clearance is not None and clearance < self.params['plan_clearance']:
+            self.diag.report(diagnostics.WARN, f"{cmd.status}; route at clearance {clearance} m (none at "
+                             f"plan_clearance {self.params['plan_clearance']} m)")
         else:
             self.diag.report(diagnostics.OK, cmd.status)
 

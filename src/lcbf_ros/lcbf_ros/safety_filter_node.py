@@ -29,8 +29,9 @@ from lcbf_core.factory import make_filter, model_and_clf
 from . import commands, diagnostics
 from .conversions import odom_to_state, to_enu, yaw_of
 from .map_worker import MapWorker
-from .node_params import declare, spin_node
+from .node_params import declare
 from .qos import LATCHED, NEWEST, STREAM
+from .spin import spin_node
 
 STATE_FIELDS = ['h', 'q_x', 'q_y', 'q_z', 'status_code', 'solve_time_ms', 'du_norm', 'n_candidates']
 STATUS_CODES = {'ok': 0, 'fallback_infeasible': 1, 'fallback_outside': 2, 'invalid_input': 3,
@@ -43,7 +44,8 @@ class SafetyFilterNode(Node):
     def __init__(self, **node_options):
         super().__init__('safety_filter', **node_options)
         self.params = declare(self, 'safety_filter', self.apply_parameter)
-        self.model, _, _ = model_and_clf(self.params)       # checks the model and the CLF weights now
+        self.clf = model_and_clf(self.params)       # checks the model and the CLF weights now, not at the map
+        self.model = self.clf[0]
         self.filter = None
         self.x = self.x_time = self.x_stamp = None
         self.yaw = 0.0
@@ -68,7 +70,7 @@ class SafetyFilterNode(Node):
     def use_map(self, world, changed=None):
         """Swap in a world the map worker read (changed: its diff against the world in use, if known)."""
         if self.filter is None:
-            self.filter = make_filter({'safety_filter': self.params}, world)
+            self.filter = make_filter({'safety_filter': self.params}, world, self.clf)
             self.level_set_axes = np.diag(np.linalg.inv(self.filter.M))      # for the level-set marker
             self.get_logger().info(f'map received: {len(world)} cubes')
         else:

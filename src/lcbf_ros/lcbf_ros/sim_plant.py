@@ -1,7 +1,8 @@
 """sim_plant: the simulated robot. Integrates the full nonlinear model with RK4 at integration_step
 (1 ms), holding the last safe command (cmd/safe, or cmd_vel for a velocity model; hover before the
-first, and once it is older than cmd_timeout, as an autopilot's own command timeout), publishes odom at odom_rate and sim/collision (latched) against the cubes of map/obstacles
-inflated by the robot radius.  ~/reset (std_srvs/Trigger) puts it back at the start.
+first, and once it is older than cmd_timeout, as an autopilot's own command timeout), publishes odom
+at odom_rate and sim/collision (latched) against the cubes of map/obstacles inflated by the robot
+radius.  ~/reset (std_srvs/Trigger) puts it back at the start.
 
 With publish_clock it is the graph's clock: simulated time starts at 0, runs real_time_factor times
 as fast as the wall clock and goes out on /clock, so the other nodes run with use_sim_time."""
@@ -24,8 +25,9 @@ from lcbf_core.sim import rk4_step
 
 from . import commands, diagnostics
 from .conversions import receive_map, state_to_odom
-from .node_params import declare, spin_node
+from .node_params import declare
 from .qos import CLOCK, LATCHED, STREAM
+from .spin import spin_node
 
 MAX_CATCH_UP = 0.05      # simulated seconds integrated at most per tick
 

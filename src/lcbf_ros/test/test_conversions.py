@@ -7,8 +7,15 @@ from builtin_interfaces.msg import Time
 
 from lcbf_core import CubeWorld, models
 from lcbf_ros.commands import input_to_msg, msg_to_input
-from lcbf_ros.conversions import (markers_to_world, odom_to_state, quaternion_from_rpy, rotation,
-                                  rpy_from_quaternion, state_to_odom, world_to_markers)
+from lcbf_ros.conversions import (
+    markers_to_world,
+    odom_to_state,
+    quaternion_from_rpy,
+    rotation,
+    rpy_from_quaternion,
+    state_to_odom,
+    world_to_markers,
+)
 
 
 @pytest.mark.parametrize('name', models.names())

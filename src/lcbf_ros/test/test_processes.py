@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 import rclpy
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
@@ -27,12 +28,12 @@ from lcbf_core import CubeWorld, models
 from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
 from lcbf_ros.commands import input_to_msg
-from lcbf_ros.diagnostics import kind_of
 from lcbf_ros.conversions import state_to_odom
-from lcbf_ros.processes import (SUITE, executable, share_directory, sourced_environment, stale_shared_memory,
-                                stop_nodes)
+from lcbf_ros.diagnostics import kind_of
+from lcbf_ros.processes import SUITE, executable, share_directory, sourced_environment, stale_shared_memory, stop_nodes
 from lcbf_ros.qos import LATCHED, STREAM
 from lcbf_ros.safety_filter_node import STATE_FIELDS, STATUS_CODES
+
 
 class Probe:
     """A node on a private context of its own domain, spun by hand."""
@@ -82,6 +83,7 @@ def status_of(msg):
     return int(dict(zip(STATE_FIELDS, msg.position))['status_code'])
 
 
+@pytest.mark.timing
 def test_cmd_safe_rate_and_fallback_when_the_plant_dies(suite, tmp_path):
     procs, probe = suite
     stamps, states, diags = [], [], []
@@ -309,6 +311,7 @@ def test_merge_install_installs_the_configs_too(tmp_path):
         assert os.access(executable(package, name, env), os.X_OK)
 
 
+@pytest.mark.timing
 def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch, domain_id, tmp_path):
     # Eight nodes and the probe on two cores: the planners at 20 Hz (as a velocity source would run)
     # leave the filters their 100 Hz; at 100 Hz they starved both filters to 92 Hz here.
@@ -583,10 +586,12 @@ def test_killed_nodes_leave_no_shared_memory_behind(small_config, launch):
     assert stale_shared_memory() == []
 
 
+@pytest.mark.timing
 def test_a_100000_cube_map_does_not_hold_up_the_commands(small_config, launch, domain_id, tmp_path):
     """The map is read and diffed on the filter's map worker: while a 100 000-cube map arrives and is
     applied, cmd/safe has no gap over 100 ms (it took 10 s in the callback before)."""
     from builtin_interfaces.msg import Time
+
     from lcbf_ros.conversions import world_to_markers
     procs = launch(small_config, [('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter'), ('lcbf_ros', 'sim_plant')])
     probe = Probe(domain_id)
@@ -622,3 +627,38 @@ def test_a_100000_cube_map_does_not_hold_up_the_commands(small_config, launch, d
         assert states[-1] == STATUS_CODES['ok'] and all(p.poll() is None for p in procs.values())
     finally:
         probe.close()
+
+
+def test_a_walled_in_goal_is_an_error_on_diagnostics_and_the_nominal_hovers(small_config, launch, domain_id,
+                                                                           tmp_path):
+    """A goal inside a closed shell of cubes: the planner finds no route at any clearance, says so as an
+    ERROR on /diagnostics and sends the hover input as the nominal; the suite keeps running."""
+    import itertools
+
+    from geometry_msgs.msg import PoseStamped
+    shell = [list(c) for c in itertools.product((6.5, 7.5, 8.5, 9.5), repeat=3)
+             if not all(v in (7.5, 8.5) for v in c)]
+    (tmp_path / 'map.yaml').write_text(yaml.safe_dump({'bounds': {'min': [0, 0, 0], 'max': [10, 10, 10]},
+                                                       'obstacles': [{'center': c, 'size': 1.0} for c in shell]}))
+    procs = launch(small_config)
+    probe = Probe(domain_id)
+    try:
+        probe.wait_for_nodes(procs)
+        errors, nominals = [], []
+        probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
+            s.message for s in m.status if s.name == 'planner' and s.level == DiagnosticStatus.ERROR), 50)
+        probe.node.create_subscription(Vector3Stamped, '/cmd/nominal', lambda m: nominals.append(
+            [m.vector.x, m.vector.y, m.vector.z]), STREAM)
+        goal_pub = probe.node.create_publisher(PoseStamped, '/goal_pose', STREAM)
+        goal = PoseStamped()
+        goal.header.frame_id = 'map'
+        goal.pose.position.x = goal.pose.position.y = goal.pose.position.z = 8.0
+        assert probe.spin_until(lambda: goal_pub.publish(goal) or errors, 20.0), 'no ERROR from the planner'
+        assert 'no route to the goal at any clearance' in errors[0], errors
+        nominals.clear()
+        probe.spin_until(lambda: False, 1.0)
+        np.testing.assert_allclose(nominals[-50:], [models.get('uav10').u_eq] * 50)
+        assert all(p.poll() is None for p in procs.values())
+    finally:
+        probe.close()
+        stop_nodes(procs)

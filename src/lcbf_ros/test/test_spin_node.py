@@ -1,9 +1,11 @@
 """spin_node, the main loop of every node, against real signals in a subprocess."""
 import contextlib
 import os
+import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -11,7 +13,7 @@ import pytest
 NODE = '''
 import sys, time
 import rclpy.node
-from lcbf_ros.node_params import spin_node
+from lcbf_ros.spin import spin_node
 
 build_s, shutdown_s = float(sys.argv[1]), float(sys.argv[2])
 
@@ -36,6 +38,12 @@ def node_process(domain_id, build_s, shutdown_s):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), ROS_DOMAIN_ID=str(domain_id))
     proc = subprocess.Popen([sys.executable, '-c', NODE, str(build_s), str(shutdown_s)], env=env,
                             stdout=subprocess.PIPE, text=True)
+    proc.lines = queue.Queue()       # read on a thread, so that waiting for a line can time out
+
+    def read():
+        for line in proc.stdout:
+            proc.lines.put(line.strip())
+    threading.Thread(target=read, daemon=True).start()
     try:
         yield proc
     finally:
@@ -44,11 +52,14 @@ def node_process(domain_id, build_s, shutdown_s):
 
 
 def wait_for_line(proc, line, timeout=20.0):
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if proc.stdout.readline().strip() == line:
-            return
-    raise AssertionError(f'{line!r} never printed')
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            if proc.lines.get(timeout=left) == line:
+                return
+        except queue.Empty:
+            break
+    raise AssertionError(f'{line!r} not printed within {timeout} s')
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])

@@ -30,8 +30,9 @@ from lcbf_core.factory import model_from
 from lcbf_ros import commands, diagnostics
 from lcbf_ros.conversions import state_to_odom
 from lcbf_ros.executors import QueuedTaskSafeExecutor
-from lcbf_ros.node_params import declare, spin_node
+from lcbf_ros.node_params import declare
 from lcbf_ros.qos import NEWEST, STREAM
+from lcbf_ros.spin import spin_node
 
 from .link import TelloLink
 from .sticks import rc_from_command

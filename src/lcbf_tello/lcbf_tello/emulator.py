@@ -1,15 +1,15 @@
 """tello_emulator: a Tello that speaks the SDK text protocol over UDP, to fly against without hardware.
 
 Commands on UDP 8889 of --bind: `command`, `takeoff`, `land`, `emergency`, `keepalive`, `rc a b c d`
-(no reply), `streamon`/`streamoff`, and the reads `battery?`, `height?`, `tof?`, `temp?`, `time?`,
-`speed?`, `sdk?`, `sn?`, `wifi?`; `ok`/`error` or the value in reply, from port 8889.  After `command`
+(no reply), `streamon`/`streamoff` and `battery?` (the one read the bridge makes; other reads answer
+`error`); `ok`/`error` or the value in reply, from port 8889.  After `command`
 it sends state packets at 10 Hz in the real format to the sender's port 8890.  It flies the
 tello_translational model from the rc sticks, lands by itself after 15 s without a command (as the
 real one does), drains its battery while flying, and auto-lands below 10%.
 
---pad ID reports a mission pad under the take-off point.  Options for faults: --loss (drop that fraction of replies and state packets), --reply-delay,
---drop-replies CMD (never answer CMD), --battery (start level).  --log writes every datagram
-received, one line each: `<unix time> <text>`; --track the true position at 10 Hz.
+--pad ID reports a mission pad under the take-off point.  Options for faults: --loss (drop that fraction
+of replies and state packets), --reply-delay, --drop-replies CMD (never answer CMD), --battery (start
+level).  --log writes every datagram received, one line each: `<unix time> <text>`; --track the true position at 10 Hz.
 """
 import argparse
 import socket
@@ -24,10 +24,6 @@ from lcbf_core.sim import rk4_step
 
 from .sticks import command_from_rc
 from .telemetry import format_state
-
-READS = {'height?': lambda e: f'{int(round(100 * e.x[4]))}dm', 'tof?': lambda e: f'{int(100 * e.x[4]) + 10}mm',
-         'temp?': lambda e: '60~63C', 'time?': lambda e: f'{int(e.motor_time)}s', 'speed?': lambda e: '100.0',
-         'sdk?': lambda e: '30', 'sn?': lambda e: 'EMULATOR0001', 'wifi?': lambda e: '90'}
 
 
 class Emulator:
@@ -96,8 +92,6 @@ class Emulator:
                 answer = 'ok'
             elif name == 'battery?':
                 answer = str(int(self.battery))
-            elif name in READS:
-                answer = READS[name](self)
             else:
                 answer = 'error'
         self.reply(answer, address)

@@ -98,6 +98,7 @@ def rig_factory(tmp_path, domain_id, node_env):
         rig.close()
 
 
+@pytest.mark.timing
 def test_connect_takeoff_rc_stream_and_hover_on_command_loss(rig_factory):
     rig = rig_factory(bridge_args=('-p', 'keepalive_period:=1.0'))
     assert rig.spin(STARTUP, until=lambda: len(rig.odom) > 5 and rig.battery), 'no /odom or battery from the bridge'
