@@ -69,6 +69,7 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     if planner.clearance_used < config['planner']['plan_clearance']:
         print(f"lcbf-sim: no route at plan_clearance {config['planner']['plan_clearance']} m: flying one at "
               f'{planner.clearance_used} m', file=sys.stderr)
+    planner.set_goal(goal)         # the flight plans from the state it measures, as the planner node does
     result = run_scenario(planner.model, world, safety, planner, start, goal, duration,
                           control_period=config['safety_filter']['switch_period'],
                           dt=sim['integration_step'], robot_radius=sim['robot_radius'],

@@ -64,7 +64,7 @@ SECTIONS = {
         Param('nominal', 'path_following', "path_following (LQR toward a carrot on an any-angle route) or "
               "bang_bang (the paper's (21), (25) on a 4/6-connected route)",
               choices=('path_following', 'bang_bang'), read_only=True),
-        Param('carrot_level', 3.0, 'path_following: the CLF value V(x - x_eq(carrot)) that sets how far ahead '
+        Param('carrot_level', 5.0, 'path_following: the CLF value V(x - x_eq(carrot)) that sets how far ahead '
               'the carrot runs', 0.01, 100.0),
         Param('stall_time', 5.0, 'replan around a place where the robot made no progress for this long '
               '(s; 0: off)', 0.0, 600.0),

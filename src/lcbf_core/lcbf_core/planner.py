@@ -260,7 +260,7 @@ class NominalPlanner:
     AVOID_AHEAD = (0.5, 2.0)       # a stall blocks the route from this far ahead of the robot to this far (m)
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
-                 goal_tolerance=0.5, approach_radius=2.0, seed=0, nominal='path_following', carrot_level=3.0,
+                 goal_tolerance=0.5, approach_radius=2.0, seed=0, nominal='path_following', carrot_level=5.0,
                  stall_time=5.0, stall_distance=0.5, max_stalls=3):
         if nominal not in ('path_following', 'bang_bang'):
             raise ValueError(f"nominal must be 'path_following' or 'bang_bang', got {nominal!r}")
@@ -281,9 +281,9 @@ class NominalPlanner:
         self.set_world(world)
 
     def set_world(self, world):
-        self.world = world
-        self._grids = {}
-        self.grid = self._grid(self.plan_clearance)
+        """Plan on `world` from now on; ValueError (the world kept) for one no grid can hold."""
+        grid = OccupancyGrid(world, self.grid_cell, self.robot_radius + self.plan_clearance)
+        self.world, self._grids, self.grid = world, {self.plan_clearance: grid}, grid
         self._forget_route()
 
     def set_goal(self, goal):
@@ -296,7 +296,8 @@ class NominalPlanner:
         self._best_s = self._best_t = None
 
     def clearances(self):
-        """The clearances tried in turn: plan_clearance, halved while above 5 cm, then 0."""
+        """The clearances tried in turn: plan_clearance, halved while above 5 cm, then 0 (plan() first
+        checks that 0 has a route at all, so that a goal with none costs one search, not five)."""
         c, out = self.plan_clearance, []
         while c > 0.05:
             out.append(c)
@@ -318,28 +319,34 @@ class NominalPlanner:
 
     def plan(self, position):
         """Route from `position` to the goal at the largest clearance that has one; False when none has."""
-        self.route = self.route_points = self.path = None
+        self.route = self.route_points = self.path = self.clearance_used = None
+        if self._search(0.0, position) is None:         # none at 0: none at any clearance
+            return False
         for clearance in self.clearances():
-            grid = self._grid(clearance)
-            if self._avoid:
-                grid = self._with_avoided(grid)
-            start, goal = self._free_cell_near(grid, position), self._free_cell_near(grid, self.goal)
-            if start is None or goal is None:
-                continue
-            if self.nominal == 'path_following':
-                path = astar_diagonal(grid, start, goal, self.ASTAR_WEIGHT)
-            else:
-                path = astar(grid, start, goal)
-            if path is None:
-                continue
-            self.route, self.grid, self.clearance_used = path, grid, clearance
-            self.route_points = np.array([grid.centre(c) for c in path])
-            if self.nominal == 'path_following':
-                self.route_points = shortcut(grid, np.vstack([position, self.route_points[1:-1], self.goal]))
-            self.path = Route(self.route_points)
-            return True
-        self.clearance_used = None
+            found = self._search(clearance, position)
+            if found is not None:
+                grid, path = found
+                self.route, self.grid, self.clearance_used = path, grid, clearance
+                self.route_points = np.array([grid.centre(c) for c in path])
+                if self.nominal == 'path_following':
+                    self.route_points = shortcut(grid, np.vstack([position, self.route_points[1:-1], self.goal]))
+                self.path = Route(self.route_points)
+                return True
         return False
+
+    def _search(self, clearance, position):
+        """(grid, cell path) of the A* search at `clearance` (avoiding where the robot stalled), or None."""
+        grid = self._grid(clearance)
+        if self._avoid:
+            grid = self._with_avoided(grid)
+        start, goal = self._free_cell_near(grid, position), self._free_cell_near(grid, self.goal)
+        if start is None or goal is None:
+            return None
+        if self.nominal == 'path_following':
+            path = astar_diagonal(grid, start, goal, self.ASTAR_WEIGHT)
+        else:
+            path = astar(grid, start, goal)
+        return None if path is None else (grid, path)
 
     def _with_avoided(self, grid):
         """A copy of `grid` with the places the robot stalled at blocked."""
@@ -425,16 +432,15 @@ class NominalPlanner:
 
     def _carrot(self, x, p):
         """The point of the route farthest ahead of the robot (up to 6 m) with V(x - x_eq(carrot)) within
-        carrot_level and a straight line to it from the robot's place on the route that clears the cubes by
-the robot radius, all the way
-        there: the law toward it neither outruns the level set nor cuts a corner into a cube."""
+        carrot_level and, all the way there, a chord from the robot's place on the route that stays as
+        clear of the cubes as the route: the law toward it outruns neither the level set nor the route's
+        clearance at a corner."""
         s = self.path.project(p)[0]
         here = carrot = self.path.at(s)
-        cubes = self._grid(0.0)                  # the cubes inflated by the robot radius only
         for lead in self.CARROT_STEPS[1:]:
             point = self.path.at(s + lead)
             y = x - self.model.equilibrium(point)
-            if 0.5 * y @ self.P @ y > self.carrot_level or not segment_free(cubes, here, point):
+            if 0.5 * y @ self.P @ y > self.carrot_level or not segment_free(self.grid, here, point):
                 break
             carrot = point
             if s + lead >= self.path.length:

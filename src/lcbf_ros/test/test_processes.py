@@ -657,7 +657,8 @@ def test_a_walled_in_goal_is_an_error_on_diagnostics_and_the_nominal_hovers(smal
         assert 'no route to the goal at any clearance' in errors[0], errors
         nominals.clear()
         probe.spin_until(lambda: False, 1.0)
-        np.testing.assert_allclose(nominals[-50:], [models.get('uav10').u_eq] * 50)
+        assert len(nominals) >= 20      # the planner keeps sending while it finds no route
+        np.testing.assert_allclose(nominals, [models.get('uav10').u_eq] * len(nominals))
         assert all(p.poll() is None for p in procs.values())
     finally:
         probe.close()
