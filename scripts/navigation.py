@@ -6,7 +6,6 @@ or more) and measurement noise of 0.005 (m, m/s, rad); lcbf-sim flies it.  Write
 docs/results/navigation.md and .json; exits 1 unless there are 0 collisions, >= 98% of the runs reach
 the goal and the demo flight's median time to goal is <= 0.6 x that of the bang-bang nominal.
 """
-import argparse
 import json
 import os
 import sys
@@ -18,6 +17,8 @@ from lcbf_core.cli import simulate
 from lcbf_core.factory import make_planner, world_from
 from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
+
+from reproduce import campaign_arguments  # scripts/, beside this file
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NOISE = 0.005
@@ -73,11 +74,7 @@ def rows_of(results):
 
 
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seeds', type=int, default=20)
-    parser.add_argument('--out', default=os.path.join(ROOT, 'docs/results'))
-    parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
-    args = parser.parse_args()
+    args = campaign_arguments(__doc__)
     jobs = [(m, c, 'path_following', seed) for m, c in MAPS for seed in range(args.seeds)]
     jobs += [(None, DEMO, nominal, seed) for nominal in ('path_following', 'bang_bang') for seed in range(args.seeds)]
     results = []

@@ -107,12 +107,17 @@ def figures(results, out):
         plot_h(os.path.join(out, 'fig5c_h.png'), *h_run[5], title='h of the active CBF, fig4_map_a seed 0')
 
 
-def main():
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def campaign_arguments(doc):
+    """--seeds, --out and --jobs of a seeded campaign (this one and scripts/navigation.py)."""
+    parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument('--seeds', type=int, default=20)
     parser.add_argument('--out', default=os.path.join(ROOT, 'docs/results'))
     parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
-    args = parser.parse_args()
+    return parser.parse_args()
+
+
+def main():
+    args = campaign_arguments(__doc__)
     os.makedirs(args.out, exist_ok=True)
     jobs = [(*e, seed) for e in EXPERIMENTS for seed in range(args.seeds)]
     results = []
