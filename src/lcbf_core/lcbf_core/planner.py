@@ -82,6 +82,15 @@ class OccupancyGrid:
                     yield cell[:axis] + (v,) + cell[axis + 1:]
 
 
+def walk_back(parent, cell):
+    """The path from the search's start to `cell`, following the parent links back."""
+    path = []
+    while cell is not None:
+        path.append(cell)
+        cell = parent[cell]
+    return path[::-1]
+
+
 def astar(grid, start, goal):
     """Shortest 4/6-connected path of free cells from start to goal (lists of cell tuples), or None.
 
@@ -100,11 +109,7 @@ def astar(grid, start, goal):
         if cell in closed:
             continue
         if cell == goal:
-            path = []
-            while cell is not None:
-                path.append(cell)
-                cell = parent[cell]
-            return path[::-1]
+            return walk_back(parent, cell)
         closed.add(cell)
         g_next = -neg_g + 1
         for n in grid.neighbours(cell):
@@ -167,11 +172,7 @@ def astar_diagonal(grid, start, goal, weight=1.0):
         if cell in closed:
             continue
         if cell == t:
-            path = []
-            while cell is not None:
-                path.append(tuple(int(v) - 1 for v in coords[cell]))
-                cell = parent[cell]
-            return path[::-1]
+            return [tuple(int(v) - 1 for v in coords[c]) for c in walk_back(parent, cell)]
         closed.add(cell)
         allowed = ~blocked[cell + swept].any(axis=1)
         n_coords = coords[cell] + vectors[allowed]
