@@ -24,6 +24,7 @@ safety_filter:
     b: 2.0
     dq: 0.2
     robot_radius: 0.2
+    bounds_are_walls: true           # the room: floor, ceiling and walls are obstacles
     gamma: 1.0
     eps: 0.001
     switch_period: 0.01

@@ -85,6 +85,7 @@ def print_progress(fraction):
 def run(args):
     config = load_config(args.config)
     world = load_map(args.map) if args.map else world_from(config['map_server'])
+    world = world.with_walls(world.walls or config['safety_filter']['bounds_are_walls'])
     k = world.k
     start = np.array(args.start if args.start else config['sim_plant']['start'], float)
     goal = np.array(args.goal if args.goal else config['lcbf_sim']['goal'], float)

@@ -1,4 +1,5 @@
-"""D(q) = min(b, min_obs m(q_obs - q)) - eps, eq. (11), cached per lattice point.
+"""D(q) = min(b, min_obs m(q_obs - q)) - eps, eq. (11), cached per lattice point; with the bounds as
+walls (CubeWorld.walls) their margin (margin.wall_margin) enters the min too.
 
 D depends on the map only, so it is computed once per lattice point, lazily,
 and kept in chunks of CHUNK^k points keyed by chunk index.  Only cubes whose
@@ -11,7 +12,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .margin import BoxMargin
+from .margin import BoxMargin, wall_margin
 from .world import cube_gaps
 
 CHUNK = 16
@@ -26,6 +27,7 @@ class DCache:
 
     def __init__(self, world, M, b, eps, dq, robot_radius, max_chunks=4096):
         self.world = world
+        self.M = M
         self.margin = BoxMargin(M)
         self.b, self.eps, self.dq, self.robot_radius = float(b), float(eps), float(dq), float(robot_radius)
         self.k = M.shape[0]
@@ -48,6 +50,8 @@ class DCache:
             if len(rows):
                 m = self.margin(delta[rows, cols], half[cols])
                 np.minimum.at(D, rows, m)
+        if self.world.walls:
+            D = np.minimum(D, wall_margin(q, *self.world.bounds, self.M, self.robot_radius))
         self.points_computed += len(q)
         return np.minimum(D, self.b) - self.eps
 
@@ -116,8 +120,10 @@ class DCache:
 
         changed: changed_cubes(self.world, world), when it was worked out elsewhere (off the control path)."""
         changed = changed_cubes(self.world, world) if changed is None else changed
+        walls_moved = (self.world.walls or world.walls) and (self.world.walls != world.walls or any(
+            not np.array_equal(a, b) for a, b in zip(self.world.bounds, world.bounds)))
         self.world = world
-        if len(changed) > CLEAR_ALL_ABOVE:
+        if len(changed) > CLEAR_ALL_ABOVE or walls_moved:
             self._chunks.clear()
         elif changed:
             arr = np.array(changed)

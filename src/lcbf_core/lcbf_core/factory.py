@@ -43,6 +43,7 @@ def make_filter(config, world, clf_of_model=None):
     """The safety_filter section's filter; clf_of_model: its model_and_clf, if already computed."""
     f = config['safety_filter']
     model, P, R = clf_of_model or model_and_clf(f)
+    world = world.with_walls(world.walls or f['bounds_are_walls'])
     return LyapunovCBFFilter(model, P, world, b=f['b'], dq=f['dq'], robot_radius=f['robot_radius'],
                              gamma=f['gamma'], eps=f['eps'], switch_period=f['switch_period'],
                              dt_min=f['dt_min'], qp_solver=f['qp_solver'], R=R)

@@ -97,8 +97,11 @@ def parse_map(data, source='<map>'):
         rc, rs = random_cubes(count, size, (lo, hi), rnd['seed'], clear, radius)
         centers.extend(rc)
         sizes.extend(rs)
+    walls = data.get('walls', False)
+    if not isinstance(walls, bool):
+        raise MapError(f'{source}: walls: expected true or false, got {walls!r}')
     return CubeWorld(np.array(centers).reshape(-1, k), np.array(sizes), bounds=(lo, hi),
-                     frame_id=str(data.get('frame_id', 'map')))
+                     frame_id=str(data.get('frame_id', 'map')), walls=walls)
 
 
 def load_map(path):

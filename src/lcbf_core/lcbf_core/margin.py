@@ -81,3 +81,15 @@ def safety_margin(delta_q, M, half_width):
     delta_q (K, k), M (k, k) SPD, half_width float or (K,); returns (K,).
     """
     return BoxMargin(M)(delta_q, half_width)
+
+
+def wall_margin(q, lo, hi, M, radius):
+    """m over the bounds as walls (K,): the least 0.5 z'Mz that puts a robot of `radius` at q (K, k) + z
+    on or past a face of the box lo..hi (docs/safety.md).  For the face x_i >= lo_i + r the distance is
+    d = q_i - lo_i - r, and min 0.5 z'Mz over z_i <= -d is 0.5 d^2 / (M^-1)_ii; 0 where d <= 0 (q itself
+    is too close to the face)."""
+    q = np.atleast_2d(np.asarray(q, float))
+    d = np.concatenate([q - (np.asarray(lo) + radius), (np.asarray(hi) - radius) - q], axis=1)     # (K, 2k)
+    m_inv = np.tile(np.diag(np.linalg.inv(check_spd(M, 'M'))), 2)
+    return np.where(d > 0, 0.5 * d ** 2 / m_inv, 0.0).min(axis=1)
+

@@ -80,6 +80,8 @@ SECTIONS = {
         Param('b', 1.5, 'CLF level bound b, Table I', 1e-6, 1e6, read_only=True),
         Param('dq', 0.2, 'lattice step dq (m), Table I', 1e-3, 10.0, read_only=True),
         RADIUS,
+        Param('bounds_are_walls', False, "the map's bounds are obstacles too (floor, ceiling, walls), as a map's "
+              '`walls: true` makes them', read_only=True),
         Param('gamma', 1.0, 'CBF rate gamma in alpha(h) = gamma h, Table I', 1e-6, 1e6),
         Param('eps', 1e-3, 'strictness margin eps of D(q), eq. (11)', 1e-9, 1e6, read_only=True),
         Param('switch_period', 0.01, 'CBF switching and output period dt (s), Table I', 1e-4, 1.0,

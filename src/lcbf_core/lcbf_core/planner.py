@@ -28,7 +28,8 @@ from . import clf
 
 class OccupancyGrid:
     """Cells of edge `cell` over the world bounds; a cell is blocked when its centre lies in a cube
-    inflated by `inflation` (the robot radius) on every side."""
+    inflated by `inflation` (the robot radius) on every side, or within `inflation` of a face of the
+    bounds when they are walls."""
 
     MAX_CELLS = 1e8          # 100 MB of cells: beyond this, bounds are refused rather than allocated
 
@@ -48,6 +49,13 @@ class OccupancyGrid:
             hi = np.minimum(np.floor((c + half - self.origin) / self.cell - 0.5), np.array(self.shape) - 1)
             if np.all(hi >= lo):
                 self.blocked[tuple(slice(a, b + 1) for a, b in zip(lo, hi.astype(int)))] = True
+        if world.walls:                   # the faces of the bounds, inflated alike
+            for axis, n in enumerate(self.shape):
+                centres = self.origin[axis] + (np.arange(n) + 0.5) * self.cell
+                near = (centres < self.origin[axis] + inflation) | (centres > top[axis] - inflation)
+                index = [slice(None)] * len(self.shape)
+                index[axis] = near
+                self.blocked[tuple(index)] = True
 
     def cell_of(self, p):
         idx = np.floor((np.asarray(p, float) - self.origin) / self.cell).astype(int)

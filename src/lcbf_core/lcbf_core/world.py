@@ -11,14 +11,15 @@ def cube_gaps(delta, half):
 
 
 class CubeWorld:
-    """N cubes in k = 2 or 3 dimensions: centres (N, k) and edge lengths (N,), in metres.
+    """N cubes in k = 2 or 3 dimensions: centres (N, k) and edge lengths (N,), in metres.  walls: the
+    bounds are obstacles too (the floor, the ceiling, the room's walls), for D(q) and collisions.
 
     A uniform grid over the cubes makes `query_box` cost depend on the number of
     cubes near the box, not on N: every (cell, cube) pair, sorted by cell, is
     built with numpy (100 000 cubes in milliseconds) and searched by bisection.
     """
 
-    def __init__(self, centers, sizes, bounds=None, frame_id='map', cell_size=None):
+    def __init__(self, centers, sizes, bounds=None, frame_id='map', cell_size=None, walls=False):
         centers = np.asarray(centers, dtype=float)
         sizes = np.asarray(sizes, dtype=float).reshape(-1)
         if centers.size == 0:
@@ -36,6 +37,9 @@ class CubeWorld:
         self.k = centers.shape[1]
         self.frame_id = frame_id
         self.bounds = None if bounds is None else (np.asarray(bounds[0], float), np.asarray(bounds[1], float))
+        if walls and self.bounds is None:
+            raise ValueError('walls need bounds')
+        self.walls = bool(walls)
         self.cell_size = float(cell_size) if cell_size else max(2.0 * sizes.max(initial=0.0), 1.0)
         half = sizes[:, None] / 2
         lo = np.floor((centers - half) / self.cell_size).astype(np.int64)
@@ -54,6 +58,23 @@ class CubeWorld:
 
     def __len__(self):
         return len(self.sizes)
+
+    def with_walls(self, walls=True):
+        """This world with its bounds as walls (or not); the same cubes and index."""
+        if walls == self.walls:
+            return self
+        if walls and self.bounds is None:
+            raise ValueError('walls need bounds')
+        out = object.__new__(CubeWorld)
+        out.__dict__.update(self.__dict__)
+        out.walls = bool(walls)
+        return out
+
+    def wall_distance(self, points):
+        """Distance (P,) from each point (P, k) to the nearest face of the bounds (negative outside)."""
+        points = np.atleast_2d(np.asarray(points, float))
+        lo, hi = self.bounds
+        return np.minimum(points - lo, hi - points).min(axis=1)
 
     def keys(self, start=0, stop=None):
         """Hashable identity of each cube (centre and size) of start:stop, for diffing two maps."""
@@ -87,16 +108,19 @@ class CubeWorld:
         return candidates[hit]
 
     def distance(self, points, max_range=None) -> np.ndarray:
-        """Euclidean distance (P,) from each point (P, k) to the nearest cube (0 inside).
+        """Euclidean distance (P,) from each point (P, k) to the nearest cube, or face of the bounds when
+        they are walls (0 inside a cube, negative outside walls).
 
         With max_range, only cubes within max_range of each point are examined
         (through the spatial index) and farther answers are capped at max_range.
         """
         points = np.atleast_2d(np.asarray(points, float))
         if max_range is None:
-            return self._distance_to(points, np.arange(len(self.sizes)))
-        return np.array([min(max_range, self._distance_to(p[None], self.query_box(p, p, max_range))[0])
-                         for p in points])
+            d = self._distance_to(points, np.arange(len(self.sizes)))
+        else:
+            d = np.array([min(max_range, self._distance_to(p[None], self.query_box(p, p, max_range))[0])
+                          for p in points])
+        return np.minimum(d, self.wall_distance(points)) if self.walls else d
 
     def _distance_to(self, points, idx):
         if len(idx) == 0:

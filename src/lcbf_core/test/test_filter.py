@@ -156,3 +156,52 @@ def test_closed_loop_pushing_into_a_cube_never_collides(fixture, b, u_push, requ
     assert min_gap > 0
     assert h_min > -1e-6
     print(f'{fixture}: minimum clearance {min_gap:.3f} m, h_min {h_min:.4f}')
+
+
+@pytest.mark.parametrize('k', [2, 3])
+def test_wall_margin_is_the_numerical_minimum_over_the_half_spaces(k):
+    """0.5 d^2 / (M^-1)_ii (docs/safety.md) against SLSQP's minimum of 0.5 z'Mz over each face's half-space."""
+    from scipy.optimize import minimize
+
+    from lcbf_core.margin import wall_margin
+    rng = np.random.default_rng(k)
+    lo, hi, radius = np.zeros(k), np.full(k, 4.0), 0.2
+    for _ in range(10):
+        A = rng.normal(size=(k, k))
+        M = A @ A.T + 0.3 * np.eye(k)
+        q = rng.uniform(0.3, 3.7, k)
+        best = np.inf
+        for i in range(k):
+            for side, face in ((-1, lo[i] + radius), (1, hi[i] - radius)):
+                # the robot at q + z touches or passes the face: side * (q_i + z_i - face) >= 0
+                con = {'type': 'ineq', 'fun': lambda z, i=i, s=side, f=face: s * (q[i] + z[i] - f)}
+                start = np.zeros(k)
+                start[i] = face - q[i]
+                res = minimize(lambda z: 0.5 * z @ M @ z, start, constraints=[con], method='SLSQP',
+                               options={'ftol': 1e-14, 'maxiter': 500})
+                best = min(best, res.fun)
+        assert wall_margin(q, lo, hi, M, radius)[0] == pytest.approx(best, rel=1e-6, abs=1e-10)
+    assert wall_margin(np.full(k, 0.1), lo, hi, np.eye(k), radius)[0] == 0.0      # too close to a face
+
+
+@pytest.mark.parametrize('walls', [True, False])
+def test_the_floor_holds_when_the_bounds_are_walls(uav, walls):
+    """Full throttle down toward the floor of an empty room: with walls the robot stays above it by its
+    radius (and h >= 0 up to the hold); without them it falls through."""
+    model, P = uav
+    room = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [6, 6, 6]), walls=walls)
+    filt = LyapunovCBFFilter(model, P, room, b=1.5)
+    x = model.equilibrium([3.0, 3.0, 1.5])
+    down = np.array([0.0, 0.0, model.u_min[2]])
+    lowest, h_min = np.inf, np.inf
+    for i in range(500):
+        out = filt.step(i * 0.01, x, down)
+        h_min = min(h_min, out.h)
+        for _ in range(10):
+            x = rk4_step(model, x, out.u, 0.001)
+            lowest = min(lowest, x[8])
+    if walls:
+        assert lowest > 0.2 and h_min > -1e-3, (lowest, h_min)
+        assert filt.cache.at(np.array([15, 15, 0])) < 0              # q on the floor: no CBF there
+    else:
+        assert lowest < 0.0

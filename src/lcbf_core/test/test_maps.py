@@ -71,3 +71,15 @@ def test_start_or_goal_inside_an_obstacle(tmp_path):
     check_free(world, [1.0, 1.0, 1.0], 0.2, 'start')
     with pytest.raises(MapError, match='goal .* inside an obstacle'):
         check_free(world, [5.0, 5.0, 6.1], 0.2, 'goal')
+
+
+def test_walls_key_makes_the_bounds_obstacles(tmp_path):
+    from lcbf_core.planner import OccupancyGrid
+    data = dict(GOOD, walls=True)
+    world = load_map(write(tmp_path, data))
+    assert world.walls and world.distance([[1.0, 5.0, 5.0]])[0] == pytest.approx(1.0)     # the wall x = 0
+    assert not load_map(write(tmp_path, GOOD)).walls
+    grid = OccupancyGrid(world, 0.5, 0.3)
+    assert grid.blocked[0, 10, 10] and not grid.blocked[1, 10, 10]
+    with pytest.raises(MapError, match='walls: expected true or false'):
+        load_map(write(tmp_path, dict(GOOD, walls='yes')))

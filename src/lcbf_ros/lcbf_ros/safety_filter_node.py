@@ -69,6 +69,7 @@ class SafetyFilterNode(Node):
 
     def use_map(self, world, changed=None):
         """Swap in a world the map worker read (changed: its diff against the world in use, if known)."""
+        world = world.with_walls(world.walls or self.params['bounds_are_walls'])
         if self.filter is None:
             self.filter = make_filter({'safety_filter': self.params}, world, self.clf)
             self.level_set_axes = np.diag(np.linalg.inv(self.filter.M))      # for the level-set marker
