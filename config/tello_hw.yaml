@@ -12,6 +12,7 @@ planner:
     model_constants: [1.0, 0.8, 0.5, 0.3, 1.0]
     grid_cell: 0.2
     robot_radius: 0.2
+    bounds_are_walls: true           # the room: floor, ceiling and walls are obstacles
     plan_clearance: 0.15
     replan_distance: 0.4
     goal_tolerance: 0.2

@@ -52,6 +52,7 @@ def make_filter(config, world, clf_of_model=None):
 def make_planner(config, world, seed=None):
     """The planner section's NominalPlanner."""
     p = config['planner']
+    world = world.with_walls(world.walls or p['bounds_are_walls'])
     return NominalPlanner(model_from(p), world, grid_cell=p['grid_cell'], robot_radius=p['robot_radius'],
                           plan_clearance=p['plan_clearance'], replan_distance=p['replan_distance'],
                           goal_tolerance=p['goal_tolerance'], approach_radius=p['approach_radius'],

@@ -31,6 +31,8 @@ MODEL = Param('model', 'uav10', f"robot model: {', '.join(models.names())}", cho
 CONSTANTS = Param('model_constants', [], "the model's constants in the order of models.constant_names; "
                   'empty: the defaults (the paper\'s values)', -1e6, 1e6, read_only=True)
 RADIUS = Param('robot_radius', 0.2, 'robot radius r (m), Table I', 0.0, 5.0, read_only=True)
+WALLS = Param('bounds_are_walls', False, "the map's bounds are obstacles too (floor, ceiling, walls), as a map's "
+              '`walls: true` makes them', read_only=True)
 STAMPED = Param('enable_stamped_cmd_vel', True, 'velocity models: cmd_vel and cmd_vel_nominal are TwistStamped '
                 '(false: plain Twist, in base_link)', read_only=True)
 
@@ -55,6 +57,7 @@ SECTIONS = {
         CONSTANTS,
         Param('grid_cell', 0.5, 'A* grid cell (m), Table I', 0.01, 10.0, read_only=True),
         RADIUS,
+        WALLS,
         Param('plan_clearance', 0.5, 'extra inflation of obstacles for A* beyond the robot radius (m)',
               0.0, 10.0, read_only=True),
         Param('replan_distance', 1.0, 'replan when farther than this from the route (m)', 0.01, 100.0),
@@ -80,8 +83,7 @@ SECTIONS = {
         Param('b', 1.5, 'CLF level bound b, Table I', 1e-6, 1e6, read_only=True),
         Param('dq', 0.2, 'lattice step dq (m), Table I', 1e-3, 10.0, read_only=True),
         RADIUS,
-        Param('bounds_are_walls', False, "the map's bounds are obstacles too (floor, ceiling, walls), as a map's "
-              '`walls: true` makes them', read_only=True),
+        WALLS,
         Param('gamma', 1.0, 'CBF rate gamma in alpha(h) = gamma h, Table I', 1e-6, 1e6),
         Param('eps', 1e-3, 'strictness margin eps of D(q), eq. (11)', 1e-9, 1e6, read_only=True),
         Param('switch_period', 0.01, 'CBF switching and output period dt (s), Table I', 1e-4, 1.0,

@@ -52,6 +52,7 @@ class PlannerNode(Node):
         receive_map(self.throttle, self.k, msg, self.use_map)
 
     def use_map(self, world):
+        world = world.with_walls(world.walls or self.params['bounds_are_walls'])
         if self.planner is None:
             self.planner = make_planner({'planner': self.params}, world)
         else:
