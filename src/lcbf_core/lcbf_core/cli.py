@@ -59,6 +59,7 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     delay = sim['delay'] if delay is None else delay
     if duration <= 0 or noise < 0 or delay < 0:
         raise ConfigError('--duration must be positive, --noise and --delay non-negative')
+    world = world.with_walls(world.walls or config['safety_filter']['bounds_are_walls'])     # collisions too
     safety = make_safety(method, config, world)
     planner = make_planner(config, world, seed=seed)
     planner.set_goal(goal)
