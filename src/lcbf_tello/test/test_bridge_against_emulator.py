@@ -144,7 +144,8 @@ def test_cmd_vel_in_metres_per_second_becomes_sticks(rig_factory):
         rig.spin(seconds, until=lambda: pub.publish(msg) and False)
         return [text for _, text in rig.rc_lines(t0 + 0.3)]
     north = send('map', 1.5)
-    assert north and all(text == 'rc -50 0 0 0' for text in north), north[:5]
+    assert north and all(text == 'rc -50 0 0 0' for text in north), \
+        (len(north), [(i, text) for i, text in enumerate(north) if text != 'rc -50 0 0 0'])
     assert all(text == 'rc 0 0 0 0' for text in send('odom', 1.5))
 
 def test_external_pose_source(rig_factory):
