@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from .factory import make_baseline, make_filter, make_planner, world_from
+from .factory import make_baseline, make_filter, make_planner, walled, world_from
 from .maps import MapError, check_free, load_map
 from .params import ConfigError, load_config
 from .report import write_run
@@ -59,7 +59,7 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     delay = sim['delay'] if delay is None else delay
     if duration <= 0 or noise < 0 or delay < 0:
         raise ConfigError('--duration must be positive, --noise and --delay non-negative')
-    world = world.with_walls(world.walls or config['safety_filter']['bounds_are_walls'])     # collisions too
+    world = walled(world, config['safety_filter'])          # the collision check counts them too
     safety = make_safety(method, config, world)
     planner = make_planner(config, world, seed=seed)
     planner.set_goal(goal)
@@ -86,7 +86,7 @@ def print_progress(fraction):
 def run(args):
     config = load_config(args.config)
     world = load_map(args.map) if args.map else world_from(config['map_server'])
-    world = world.with_walls(world.walls or config['safety_filter']['bounds_are_walls'])
+    world = walled(world, config['safety_filter'])
     k = world.k
     start = np.array(args.start if args.start else config['sim_plant']['start'], float)
     goal = np.array(args.goal if args.goal else config['lcbf_sim']['goal'], float)

@@ -9,6 +9,12 @@ from .planner import NominalPlanner
 from .world import CubeWorld
 
 
+def walled(world, section):
+    """`world`, with its bounds as walls when the map (`walls: true`) or the section's bounds_are_walls
+    says so: one rule for the filter, the planner and lcbf-sim's collision check."""
+    return world.with_walls(world.walls or section['bounds_are_walls'])
+
+
 def clf_weights(model, filter_cfg):
     """(Q, R) of the LQR behind the CLF, from lqr_q_diag and lqr_r_diag (identity when empty)."""
     return (clf.weight(filter_cfg['lqr_q_diag'], model.n, 'lqr_q_diag'),
@@ -43,7 +49,7 @@ def make_filter(config, world, clf_of_model=None):
     """The safety_filter section's filter; clf_of_model: its model_and_clf, if already computed."""
     f = config['safety_filter']
     model, P, R = clf_of_model or model_and_clf(f)
-    world = world.with_walls(world.walls or f['bounds_are_walls'])
+    world = walled(world, f)
     return LyapunovCBFFilter(model, P, world, b=f['b'], dq=f['dq'], robot_radius=f['robot_radius'],
                              gamma=f['gamma'], eps=f['eps'], switch_period=f['switch_period'],
                              dt_min=f['dt_min'], qp_solver=f['qp_solver'], R=R)
@@ -52,7 +58,7 @@ def make_filter(config, world, clf_of_model=None):
 def make_planner(config, world, seed=None):
     """The planner section's NominalPlanner."""
     p = config['planner']
-    world = world.with_walls(world.walls or p['bounds_are_walls'])
+    world = walled(world, p)
     return NominalPlanner(model_from(p), world, grid_cell=p['grid_cell'], robot_radius=p['robot_radius'],
                           plan_clearance=p['plan_clearance'], replan_distance=p['replan_distance'],
                           goal_tolerance=p['goal_tolerance'], approach_radius=p['approach_radius'],

@@ -384,7 +384,8 @@ class NominalPlanner:
         if self._stuck:
             return NominalCommand(self.hold(x, p), 'stuck', False)
         replanned = False
-        if self.route is None or self._off_route(p) > self.replan_distance or self._stalled(p, t):
+        where = None if self.route is None else self.path.project(p)       # (arc length, distance), once a call
+        if where is None or self._off_route(p, where[1]) > self.replan_distance or self._stalled(where[0], t):
             if self._stuck:
                 return NominalCommand(self.hold(x, p), 'stuck', True)
             if self._retry_in > 0:               # a search just failed: do not repeat it every call
@@ -398,23 +399,23 @@ class NominalPlanner:
                 self._retry_in = self.RETRY_CALLS
                 return NominalCommand(self.model.u_eq.copy(), 'no_route', True)
             self._best_s, self._best_t = None, t
+            where = self.path.project(p)
         if self.nominal == 'bang_bang':
             return NominalCommand(self._bang_bang(p), 'following', replanned)
-        return NominalCommand(self.hold(x, self._carrot(x, p)), 'following', replanned)
+        return NominalCommand(self.hold(x, self._carrot(x, where[0])), 'following', replanned)
 
-    def _off_route(self, p):
+    def _off_route(self, p, distance):
         """How far p is from the route: from its nearest point for the bang-bang's cell route (as the
-        paper's planner measured it), from the polyline for the path-following one."""
+        paper's planner measured it), from the polyline (`distance`) for the path-following one."""
         if self.nominal == 'bang_bang':
             return float(np.min(np.linalg.norm(self.route_points - p, axis=1)))
-        return self.path.project(p)[1]
+        return distance
 
-    def _stalled(self, p, t):
-        """Progress monitor: True (once per stall) when the robot's place along the route has not
+    def _stalled(self, s, t):
+        """Progress monitor: True (once per stall) when the robot's place s along the route has not
         advanced by stall_distance for stall_time; it then avoids the route just ahead."""
         if t is None or self.stall_time <= 0:
             return False
-        s = self.path.project(p)[0]
         if self._best_s is None or s >= self._best_s + self.stall_distance or self._best_t is None:
             self._best_s, self._best_t = s, t
             return False
@@ -439,12 +440,11 @@ class NominalPlanner:
         axis = int(np.argmax(np.abs(delta)))
         return self.model.bang_bang(axis, 1 if delta[axis] >= 0 else -1, self.rng)
 
-    def _carrot(self, x, p):
-        """The point of the route farthest ahead of the robot (up to 6 m) with V(x - x_eq(carrot)) within
-        carrot_level and, all the way there, a chord from the robot's place on the route that stays as
-        clear of the cubes as the route: the law toward it outruns neither the level set nor the route's
-        clearance at a corner."""
-        s = self.path.project(p)[0]
+    def _carrot(self, x, s):
+        """The point of the route farthest ahead of the robot's place s on it (arc length), up to 6 m, with
+        V(x - x_eq(carrot)) within carrot_level and, all the way there, a chord from s that stays as clear of
+        the cubes as the route: the law toward it outruns neither the level set nor the route's clearance
+        at a corner."""
         here = carrot = self.path.at(s)
         for lead in self.CARROT_STEPS[1:]:
             point = self.path.at(s + lead)

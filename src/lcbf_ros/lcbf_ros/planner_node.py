@@ -15,7 +15,7 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
-from lcbf_core.factory import make_planner, model_from
+from lcbf_core.factory import make_planner, model_from, walled
 
 from . import commands, diagnostics
 from .conversions import from_enu, odom_to_state, receive_map, route_to_path, yaw_of
@@ -52,7 +52,7 @@ class PlannerNode(Node):
         receive_map(self.throttle, self.k, msg, self.use_map)
 
     def use_map(self, world):
-        world = world.with_walls(world.walls or self.params['bounds_are_walls'])
+        world = walled(world, self.params)
         if self.planner is None:
             self.planner = make_planner({'planner': self.params}, world)
         else:

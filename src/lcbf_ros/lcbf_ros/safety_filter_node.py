@@ -24,7 +24,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
-from lcbf_core.factory import make_filter, model_and_clf
+from lcbf_core.factory import make_filter, model_and_clf, walled
 
 from . import commands, diagnostics
 from .conversions import odom_to_state, to_enu, yaw_of
@@ -69,7 +69,7 @@ class SafetyFilterNode(Node):
 
     def use_map(self, world, changed=None):
         """Swap in a world the map worker read (changed: its diff against the world in use, if known)."""
-        world = world.with_walls(world.walls or self.params['bounds_are_walls'])
+        world = walled(world, self.params)
         if self.filter is None:
             self.filter = make_filter({'safety_filter': self.params}, world, self.clf)
             self.level_set_axes = np.diag(np.linalg.inv(self.filter.M))      # for the level-set marker
