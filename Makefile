@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 # What a user's shell has after `source install/setup.bash`: the installed packages, not the sources.
 INSTALLED := env -u PYTHONPATH bash -c '. install/setup.bash && exec "$$0" "$$@"'
 
-.PHONY: setup build test bench demo demo-tello sim reproduce navigation soak clean
+.PHONY: setup build test bench demo demo-tello sim reproduce navigation campaign soak clean
 
 setup: $(STAMP)
 
@@ -40,6 +40,9 @@ reproduce: setup
 
 navigation: setup
 	$(PY) scripts/navigation.py
+
+campaign: setup
+	$(PY) scripts/campaign.py
 
 demo: build
 	$(INSTALLED) $(PY) -m lcbf_ros.demo --out out/demo

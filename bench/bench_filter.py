@@ -4,11 +4,12 @@ The 10-state quadrotor with Table I(b) parameters flies a straight corridor
 through a 30 x 30 x 30 m world of 300 random 2 m cubes that crowd the
 corridor, under an LQR nominal chasing a carrot.  The recorded states and
 nominals are then replayed, on one core, through
-  - the filter in the small world,
-  - the filter in a 300 x 300 x 30 m world of the same cubes tiled 10 x 10
+  - the filter in the small world, its bounds as walls, with the condition over the hold (the defaults),
+  - the same in a 300 x 300 x 30 m world of the same cubes tiled 10 x 10
     (100x the cubes at the same density, the trajectory in a middle tile),
+  - the paper's filter in the small world: no walls, (18) at the instant only,
   - the straightforward Algorithm 1 (lcbf_core.reference), every 10th step.
-The two filters step in turn along the same states, so noise hits both alike.
+The three filters step in turn along the same states, so noise hits them alike.
 All figures come from the same run; the targets are ratios and absolute bounds.
 """
 import argparse
@@ -95,15 +96,19 @@ def main():
     P = clf.lqr(model)
     centers, sizes = corridor_world(args.seed)
     small = CubeWorld(centers, sizes, bounds=(np.zeros(3), np.full(3, 30.0)))
+    walled = small.with_walls(True)
     tiles = [centers + np.array([30.0 * i, 30.0 * j, 0.0]) for i in range(10) for j in range(10)]
-    large = CubeWorld(np.vstack(tiles), np.tile(sizes, 100), bounds=(np.zeros(3), np.array([300.0, 300, 30])))
+    large = CubeWorld(np.vstack(tiles), np.tile(sizes, 100), bounds=(np.zeros(3), np.array([300.0, 300, 30])),
+                      walls=True)
     offset = np.array([150.0, 150.0, 0.0])           # the tile at (5, 5)
 
     xs, us = record_trajectory(model, P, small, args.steps)
     clearance = small.distance(xs[:, list(model.position_index)]) - TABLE_I_B['robot_radius']
     gc.collect()
-    t_small, t_large = time_filters([(LyapunovCBFFilter(model, P, small, **TABLE_I_B), np.zeros(3)),
-                                     (LyapunovCBFFilter(model, P, large, **TABLE_I_B), offset)], xs, us)
+    t_small, t_large, t_paper = time_filters(
+        [(LyapunovCBFFilter(model, P, walled, **TABLE_I_B), np.zeros(3)),
+         (LyapunovCBFFilter(model, P, large, **TABLE_I_B), offset),
+         (LyapunovCBFFilter(model, P, small, enforce_over_hold=False, **TABLE_I_B), np.zeros(3))], xs, us)
     t_ref = time_reference(ReferenceFilter(model, P, small, **{k: TABLE_I_B[k] for k in
                                                                ('b', 'dq', 'robot_radius', 'gamma', 'eps')}),
                            xs, us, every=10)
@@ -115,6 +120,7 @@ def main():
     print('|------------------------------------|-------|----------|----------|----------|-----------|')
     print(row(f'filter, 30 m world, {len(small)} cubes', t_small, p50_small))
     print(row(f'filter, 300 m world, {len(large)} cubes', t_large, p50_small))
+    print(row("paper's filter, 30 m world", t_paper, p50_small))
     print(row('reference Algorithm 1, 30 m world', t_ref, p50_small))
 
     speedup = np.percentile(t_ref, 50) / p50_small

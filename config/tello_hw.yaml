@@ -37,6 +37,7 @@ sim_plant:
     model_constants: [1.0, 0.8, 0.5, 0.3, 1.0]
     start: [0.5, 0.5, 1.0]
     robot_radius: 0.2
+    bounds_are_walls: true           # a collision with the floor, the ceiling or a wall counts
 lcbf_sim:
   ros__parameters:
     goal: [3.5, 3.5, 1.6]

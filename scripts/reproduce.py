@@ -6,8 +6,9 @@ Fig. 4: the 10-state quadrotor in two cluttered 30 m maps.
 Each row of the table aggregates every seed of one experiment.  The planar nominal (21) has no
 random term, so there the seed draws measurement noise (PLANAR_NOISE, in m and m/s) instead;
 the quadrotor's seed draws the delta of (25) and no noise is added.  Every run uses the paper's
-bang-bang nominal (21), (25) without our progress monitor: the default path-following nominal is
-measured by scripts/navigation.py.
+bang-bang nominal (21), (25) without our progress monitor, and the paper's CBF condition (18) without
+our condition over the hold: the default path-following nominal is measured by scripts/navigation.py,
+the filter's additions by scripts/campaign.py.
 """
 import argparse
 import json
@@ -45,6 +46,7 @@ def one_run(job):
     name, _, config_path, map_name, method, start, goal, seed = job
     config = load_config(config_path)
     config['planner'].update(nominal='bang_bang', stall_time=0.0)      # the paper's nominal, as the paper flew it
+    config['safety_filter']['enforce_over_hold'] = False                # and the paper's (18), at the instant only
     world = load_map(os.path.join(MAPS, map_name))
     noise = PLANAR_NOISE if world.k == 2 else 0.0
     model, result = simulate(config, world, np.array(start, float), np.array(goal, float), seed, method,

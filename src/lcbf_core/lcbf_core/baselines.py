@@ -37,7 +37,8 @@ class DistanceECBF:
     def shape_nominal(self, x, u_nom):
         return u_nom
 
-    def step(self, t, x, u_nom):
+    def step(self, t, x, u_nom, stamp=None):
+        """stamp is accepted for the interface and ignored: the baselines do not compensate delay."""
         u_nom = self.shape_nominal(x, np.asarray(u_nom, float))
         p, v, theta = x[[0, 2]], x[[1, 3]], x[4]
         _, points, dist = self.world.nearest_points(p, self.sensing_range)

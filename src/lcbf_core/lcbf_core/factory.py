@@ -52,7 +52,9 @@ def make_filter(config, world, clf_of_model=None):
     world = walled(world, f)
     return LyapunovCBFFilter(model, P, world, b=f['b'], dq=f['dq'], robot_radius=f['robot_radius'],
                              gamma=f['gamma'], eps=f['eps'], switch_period=f['switch_period'],
-                             dt_min=f['dt_min'], qp_solver=f['qp_solver'], R=R)
+                             dt_min=f['dt_min'], qp_solver=f['qp_solver'], R=R,
+                             enforce_over_hold=f['enforce_over_hold'], compensate_delay=f['compensate_delay'],
+                             measurement_weight=f['measurement_weight'], noise_margin=f['noise_margin'])
 
 
 def make_planner(config, world, seed=None):

@@ -3,6 +3,9 @@
 Shifted CBFs h_q(x) = D(q) - V(x - Tq) (10) on the world-fixed lattice; every
 switch period the active q_j = argmax h_q(x) (III.B); each step the CBF-QP
 (18) keeps u closest to u_nom subject to Lf h_j + Lg h_j u >= -gamma h_j.
+
+Beyond the paper (docs/safety.md): the condition also holds over the period u is held
+(enforce_over_hold), and the state is estimated by estimator.StateEstimator (delay, noise).
 """
 import math
 from dataclasses import dataclass
@@ -12,8 +15,12 @@ import numpy as np
 from . import clf
 from .checks import positive
 from .dcache import DCache
+from .estimator import StateEstimator
 from .lattice import Lattice
 from .qp import make_solver
+from .sim import rk4_step
+
+HOLD_ITERATIONS = 4          # re-solves of (18) with a tightened constraint per step; then infeasible
 
 OK = 'ok'
 FALLBACK_INFEASIBLE = 'fallback_infeasible'
@@ -48,11 +55,16 @@ class LyapunovCBFFilter:
     alpha(h) = gamma h; eps: strictness margin in D(q) (11); switch_period: time
     between re-selections of q (s), never below dt_min; qp_solver: 'closed_form'
     or 'proxsuite'; R: the LQR input weight behind P, for the fallback law
-    (default identity, as clf.lqr).
+    (default identity, as clf.lqr).  enforce_over_hold: the held input also keeps the integrated
+    condition h_j(x(t + dt)) >= (1 - gamma dt) h_j(x(t)) on the model's prediction over one switch
+    period dt; compensate_delay, measurement_weight: the StateEstimator's; noise_margin kappa: the
+    condition is enforced on h_j - kappa sigma_h, sigma_h the std. dev. of h_j's error from the state
+    estimate's (docs/safety.md).
     """
 
     def __init__(self, model, P, world, b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3,
-                 switch_period=0.01, dt_min=1e-3, qp_solver='closed_form', R=None):
+                 switch_period=0.01, dt_min=1e-3, qp_solver='closed_form', R=None, enforce_over_hold=True,
+                 compensate_delay=True, measurement_weight=1.0, noise_margin=0.0):
         self.model = model
         self.b = positive('b', b)
         self.dq = positive('dq', dq)
@@ -66,6 +78,13 @@ class LyapunovCBFFilter:
         self.switch_period = positive('switch_period', switch_period)
         if self.switch_period < self.dt_min:
             raise ValueError(f'switch_period must be at least dt_min={self.dt_min}, got {switch_period!r}')
+        if enforce_over_hold and self.gamma * self.switch_period >= 1.0:
+            raise ValueError(f'enforce_over_hold needs gamma * switch_period < 1, got {gamma} * {switch_period}')
+        self.enforce_over_hold = bool(enforce_over_hold)
+        if not (isinstance(noise_margin, (int, float)) and math.isfinite(noise_margin) and noise_margin >= 0):
+            raise ValueError(f'noise_margin must be a non-negative finite number, got {noise_margin!r}')
+        self.noise_margin = float(noise_margin)
+        self.estimator = StateEstimator(model, compensate_delay, measurement_weight, track_error=noise_margin > 0)
         P = np.asarray(P, dtype=float)
         if P.shape != (model.n, model.n):
             raise ValueError(f'P must be ({model.n}, {model.n}) for model {model.name}, got shape {P.shape}')
@@ -98,19 +117,31 @@ class LyapunovCBFFilter:
         return self.cache.set_world(world, changed)
 
     def reset(self):
-        """Forget the active CBF (e.g. after the robot was moved); the next step switches."""
+        """Forget the active CBF and the inputs sent (e.g. after the robot was moved); the next step switches."""
         self.active, self.last_switch = None, None
+        self.estimator.reset()
 
-    def step(self, t, x, u_nom) -> FilterOutput:
-        """Safe input for state x (n,) and nominal u_nom (m,) at time t (s). Never raises on numbers."""
+    def active_h(self, x):
+        """h_j(x) of the active CBF (10) at any state x (n,), e.g. the true one between steps; nan if none."""
+        if self.active is None:
+            return math.nan
+        return self.cache.at(self.active) - self.lattice.V_at(np.asarray(x, float), self.active * self.dq)
+
+    def step(self, t, x, u_nom, stamp=None) -> FilterOutput:
+        """Safe input for state x (n,) and nominal u_nom (m,) at time t (s). Never raises on numbers.
+
+        stamp: the time x was measured (s, default t); the filter acts on self.estimator.state(x, stamp, t)."""
         x = np.asarray(x, dtype=float).reshape(self.model.n)
         u_nom = np.asarray(u_nom, dtype=float).reshape(self.model.m)
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u_nom)) and math.isfinite(t)):
-            return self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, False, math.nan)
-        with np.errstate(all='ignore'):
-            out = self._step(t, x, u_nom)
-        if not (np.all(np.isfinite(out.u))):
-            return self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, out.switched, math.nan)
+        stamp = t if stamp is None else stamp
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u_nom)) and math.isfinite(t) and math.isfinite(stamp)):
+            out = self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, False, math.nan)
+        else:
+            with np.errstate(all='ignore'):
+                out = self._step(t, self.estimator.state(x, min(stamp, t), t), u_nom)
+            if not (np.all(np.isfinite(out.u))):
+                out = self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, out.switched, math.nan)
+        self.estimator.record(t, out.u)
         return out
 
     def _step(self, t, x, u_nom):
@@ -126,11 +157,32 @@ class LyapunovCBFFilter:
         Py = self.P @ (x - self.T @ q)
         Lf = -float(Py @ self.model.f(x))
         a = -(Py @ self.model.g(x))                                         # Lg h
-        beta = -self.gamma * h - Lf
+        h_robust = h - self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance()))
+        beta = -self.gamma * h_robust - Lf
         u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)   # (18)
+        if feasible and self.enforce_over_hold:
+            u, feasible = self._hold(x, q, h, h - h_robust, u_nom, a, beta, u)
         if not feasible:
             return self._fallback(x, FALLBACK_INFEASIBLE, switched)
-        return self._output(u, h, OK, switched, float(a @ u - beta))
+        return self._output(u, h, OK, switched, float(a @ u + Lf + self.gamma * h))     # (18)'s own residual
+
+    def _hold(self, x, q, h, margin, u_nom, a, beta, u):
+        """Tighten (18) until the model's state one switch period ahead under the held u keeps
+        h_j - margin >= (1 - gamma dt) (h - margin), the integrated form of (18) (docs/safety.md).
+        Along the hold d h_j / d(a'u) is dt to first order, so a deficit e asks for a'u larger by e / dt."""
+        dt = self.switch_period
+        D = self.cache.at(self.active) - margin
+        target = (1.0 - self.gamma * dt) * (h - margin)
+        for tries in range(HOLD_ITERATIONS + 1):
+            deficit = target - (D - self.lattice.V_at(rk4_step(self.model, x, u, dt), q))
+            if deficit <= 0.0:
+                return u, True
+            if tries == HOLD_ITERATIONS:
+                return u, False
+            beta = max(beta, float(a @ u)) + deficit / dt
+            u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)
+            if not feasible:
+                return u, False
 
     def _switch(self, x):
         """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0; False if none.

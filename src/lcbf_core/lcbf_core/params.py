@@ -84,7 +84,8 @@ SECTIONS = {
         Param('dq', 0.2, 'lattice step dq (m), Table I', 1e-3, 10.0, read_only=True),
         RADIUS,
         WALLS,
-        Param('gamma', 1.0, 'CBF rate gamma in alpha(h) = gamma h, Table I', 1e-6, 1e6),
+        Param('gamma', 1.0, 'CBF rate gamma in alpha(h) = gamma h, Table I; with enforce_over_hold, gamma * '
+              'switch_period must stay below 1', 1e-6, 1e6),
         Param('eps', 1e-3, 'strictness margin eps of D(q), eq. (11)', 1e-9, 1e6, read_only=True),
         Param('switch_period', 0.01, 'CBF switching and output period dt (s), Table I', 1e-4, 1.0,
               read_only=True),
@@ -95,6 +96,14 @@ SECTIONS = {
               read_only=True),
         Param('lqr_r_diag', [], 'diagonal of the LQR input weight R; empty: identity', 1e-9, 1e9,
               read_only=True),
+        Param('enforce_over_hold', True, 'keep the CBF condition over the whole switch period on the '
+              "model's one-period prediction, not only at its start (docs/safety.md)", read_only=True),
+        Param('compensate_delay', True, 'predict the state from its stamp to now with the model and the inputs '
+              'sent (docs/safety.md)', read_only=True),
+        Param('measurement_weight', 1.0, "weight of a new state measurement against the model's prediction of it; "
+              '1: the measurement as it is; lower smooths white noise (docs/safety.md)', 0.01, 1.0, read_only=True),
+        Param('noise_margin', 0.0, 'enforce the CBF condition on h minus this many std. devs. of its error from '
+              'the state estimate, sized from the innovations; 0: off (docs/safety.md)', 0.0, 10.0, read_only=True),
         Param('state_timeout', 0.05, 'state older than this is stale: fallback (s)', 1e-3, 10.0),
         Param('nominal_timeout', 0.0, 'nominal older than this is stale: filter hover (s); 0: the interface '
               'default, 0.05 for cmd/nominal, 0.5 for cmd_vel_nominal', 0.0, 10.0),
@@ -110,6 +119,7 @@ SECTIONS = {
         Param('noise', 0.0, 'std. dev. of the noise added to every state component on /odom', 0.0, 10.0),
         Param('delay', 0.0, 'age of the state published on odom (s)', 0.0, 1.0),
         RADIUS,
+        WALLS,
         Param('cmd_timeout', 0.1, 'a command older than this is not obeyed: hover (the equilibrium input), as an '
               "autopilot's command timeout does (s)", 1e-3, 10.0),
         Param('publish_clock', False, 'publish simulated time on /clock (run the other nodes with use_sim_time)',
@@ -194,6 +204,14 @@ def section_values(section, given, where):
     return {name: check_value(p, given.get(name, p.default), where) for name, p in params.items()}
 
 
+def check_hold(values, where, gamma=None):
+    """enforce_over_hold's target (1 - gamma switch_period) h needs gamma switch_period < 1 (docs/safety.md)."""
+    gamma = values['gamma'] if gamma is None else gamma
+    if values['enforce_over_hold'] and gamma * values['switch_period'] >= 1.0:
+        raise ConfigError(f"{where}: gamma * switch_period must be below 1 with enforce_over_hold, got {gamma} * "
+                          f"{values['switch_period']}")
+
+
 def load_config(path):
     """{section: {parameter: value}} for every section of SECTIONS, from a ROS 2 parameter file."""
     data = read_yaml(path, 'config', ConfigError) or {}
@@ -206,6 +224,7 @@ def load_config(path):
         if not isinstance(given, dict):
             raise ConfigError(f'{path}: {section}: expected "ros__parameters:" with a mapping')
         config[section] = section_values(section, given, f'{path}: {section}')
+    check_hold(config['safety_filter'], f'{path}: safety_filter')
     map_file = config['map_server']['map_file']
     if map_file and not os.path.isabs(map_file):
         config['map_server']['map_file'] = os.path.join(os.path.dirname(os.path.abspath(path)), map_file)

@@ -16,13 +16,16 @@ def rk4_step(model, x, u, dt):
 
 @dataclass
 class ScenarioResult:
-    """Per control step: t (s), state x, input u, nominal u_nom, h, filter status, active q, step time (ms)."""
+    """Per control step: t (s), state x, input u, nominal u_nom, h (at the measured state), h_true (the
+    active CBF's h at the true state, least over the step's integration steps), filter status, active q,
+    step time (ms)."""
 
     t: np.ndarray
     x: np.ndarray
     u: np.ndarray
     u_nom: np.ndarray
     h: np.ndarray
+    h_true: np.ndarray
     status: list
     q: np.ndarray
     step_ms: np.ndarray
@@ -43,7 +46,8 @@ class ScenarioResult:
             'left_map': bool(self.left_map),
             'min_clearance_m': round(float(self.min_clearance_m), 4),
             'time_to_goal_s': None if not self.reached_goal else round(float(self.time_to_goal_s), 3),
-            'h_min': None if not np.isfinite(self.h).any() else round(float(np.nanmin(self.h)), 5),
+            'h_min': least(self.h),
+            'h_true_min': least(self.h_true),
             'filter_step_ms': {name: round(float(np.percentile(self.step_ms, pct)), 4)
                                for name, pct in (('p50', 50), ('p99', 99), ('max', 100))},
             'fallback_steps': int(np.sum(statuses != 'ok')),
@@ -53,13 +57,17 @@ class ScenarioResult:
         }
 
 
+def least(values):
+    return None if not np.isfinite(values).any() else round(float(np.nanmin(values)), 5)
+
+
 def run_scenario(model, world, safety, planner, start, goal, duration, control_period=0.01, dt=1e-3,
                  robot_radius=0.2, goal_tolerance=0.5, noise=0.0, delay=0.0, seed=0, method='lcbf',
                  progress=None):
     """Fly start -> goal for at most `duration` s; stops at the goal, on a collision, or more than
     1 m outside the map's bounds (left_map).
 
-    safety: anything with step(t, x, u_nom) -> (u, h, q, status) fields (LyapunovCBFFilter or a baseline).
+    safety: anything with step(t, x, u_nom, stamp) -> (u, h, q, status) fields (LyapunovCBFFilter or a baseline).
     planner: NominalPlanner with the goal set.  The filter runs every control_period, the input is
     held in between, and RK4 integrates at dt; the clearance is checked after every RK4 step.
     noise: standard deviation of the noise added to every measured state component; delay (s): age of
@@ -71,7 +79,8 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     pos = list(model.position_index)
     x = model.equilibrium(np.asarray(start, float))
     history = [x.copy()] * (delay_steps + 1)
-    rows = {key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'status', 'q', 'ms')}
+    rows = {key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'h_true', 'status', 'q', 'ms')}
+    active_h = getattr(safety, 'active_h', lambda x: np.nan)          # baselines have no active CBF
     min_clearance, collided, reached, t_goal, left = np.inf, False, False, np.nan, False
     search = 2.0 + robot_radius
     n_steps = int(round(duration / control_period))
@@ -80,18 +89,21 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         measured = history[0] + rng.normal(size=model.n) * noise if noise > 0 else history[0]
         u_nom = planner.command(measured, t).u
         t0 = time.perf_counter()
-        out = safety.step(t, measured, u_nom)
+        out = safety.step(t, measured, u_nom, stamp=t - delay_steps * control_period)
         rows['ms'].append((time.perf_counter() - t0) * 1e3)
         for key, value in (('t', t), ('x', x.copy()), ('u', out.u), ('u_nom', u_nom), ('h', out.h),
                            ('status', out.status), ('q', out.q)):
             rows[key].append(value)
+        h_true = active_h(x)
         for _ in range(substeps):
             x = rk4_step(model, x, out.u, dt)
+            h_true = min(h_true, active_h(x))
             clearance = world.distance(x[pos], max_range=search)[0] - robot_radius
             min_clearance = min(min_clearance, clearance)
             if clearance <= 0:
                 collided = True
                 break
+        rows['h_true'].append(h_true)
         history = history[1:] + [x.copy()]
         if progress and i % 100 == 0:
             progress(i / n_steps)
@@ -106,6 +118,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
             break
     return ScenarioResult(
         t=np.array(rows['t']), x=np.array(rows['x']), u=np.array(rows['u']), u_nom=np.array(rows['u_nom']),
-        h=np.array(rows['h'], float), status=rows['status'], q=np.array(rows['q']), step_ms=np.array(rows['ms']),
+        h=np.array(rows['h'], float), h_true=np.array(rows['h_true'], float), status=rows['status'],
+        q=np.array(rows['q']), step_ms=np.array(rows['ms']),
         reached_goal=reached, collided=collided, min_clearance_m=min_clearance, time_to_goal_s=t_goal,
         left_map=left, method=method, seed=seed)

@@ -112,9 +112,11 @@ def test_switching_at_most_once_per_period(uav, random_world):
 
 @pytest.mark.parametrize('qp_solver', ['closed_form', 'proxsuite'])
 def test_agrees_with_reference_algorithm_1(uav, random_world, qp_solver):
+    """The paper's filter (18) at the instant, as Algorithm 1 has it; the hold's tightening is checked in
+    test_safety_beyond_paper.py against its own reference."""
     model, P = uav
     world = random_world(2, n=50, extent=7)
-    filt = LyapunovCBFFilter(model, P, world, qp_solver=qp_solver)
+    filt = LyapunovCBFFilter(model, P, world, qp_solver=qp_solver, enforce_over_hold=False)
     ref = ReferenceFilter(model, P, world)
     x = model.equilibrium([-9, -9, -9])
     rng = np.random.default_rng(3)

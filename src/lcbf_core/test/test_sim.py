@@ -37,7 +37,7 @@ class NoFilter:
     def __init__(self, model):
         self.model = model
 
-    def step(self, t, x, u_nom):
+    def step(self, t, x, u_nom, stamp=None):
         class Out:
             u, h, q, status = u_nom, 0.0, np.zeros(3), 'ok'
         return Out

@@ -169,7 +169,8 @@ def _summarise(rig, flight, reached, t_goal, model, world, start, goal, radius, 
     clearance, collided = rig.clearance(world, model, x, radius, out_dir)
     result = ScenarioResult(
         t=t, x=x, u=np.array([r[2] for r in rows]), u_nom=np.array([r[3] for r in rows]),
-        h=np.array([r[4] for r in rows], float), status=[r[5] for r in rows], q=np.array([r[6] for r in rows]),
+        h=np.array([r[4] for r in rows], float), h_true=np.full(len(rows), np.nan), status=[r[5] for r in rows],
+        q=np.array([r[6] for r in rows]),
         step_ms=np.array([r[7] for r in rows]), reached_goal=reached, collided=flight.collided or collided,
         min_clearance_m=float(clearance.min()), time_to_goal_s=t_goal,
         left_map=False, method='lcbf', seed=seed)

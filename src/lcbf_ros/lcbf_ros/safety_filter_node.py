@@ -12,6 +12,8 @@ the state it was computed from.  Ages are measured on the node's clock (use_sim_
 - no state, or state older than state_timeout (by arrival time): hover, ERROR;
 - nominal older than nominal_timeout (0: the interface's default): the hover nominal is filtered, WARN;
 - NaN/Inf anywhere: the filter's invalid_input fallback, ERROR; the node keeps running;
+- the state is predicted from its odom stamp to now with the commands sent (compensate_delay); a stamp
+  more than 0.5 s old or in the future is on another clock: the state is used as it is, WARN;
 - a new map is read and diffed on a thread of its own (map_worker) and applied online through the
   core's cache invalidation, so a big map never holds up the commands.
 """
@@ -25,6 +27,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
 from lcbf_core.factory import make_filter, model_and_clf, walled
+from lcbf_core.params import check_hold
 
 from . import commands, diagnostics
 from .conversions import odom_to_state, to_enu, yaw_of
@@ -33,6 +36,7 @@ from .node_params import declare
 from .qos import LATCHED, NEWEST, STREAM
 from .spin import spin_node
 
+MAX_PREDICTION = 0.5      # (s) the oldest odom stamp the delay compensation predicts from
 STATE_FIELDS = ['h', 'q_x', 'q_y', 'q_z', 'status_code', 'solve_time_ms', 'du_norm', 'n_candidates']
 STATUS_CODES = {'ok': 0, 'fallback_infeasible': 1, 'fallback_outside': 2, 'invalid_input': 3,
                 'stale_state': 4, 'no_map': 5}
@@ -43,7 +47,8 @@ LEVELS = {'ok': diagnostics.OK, 'fallback_infeasible': diagnostics.WARN, 'fallba
 class SafetyFilterNode(Node):
     def __init__(self, **node_options):
         super().__init__('safety_filter', **node_options)
-        self.params = declare(self, 'safety_filter', self.apply_parameter)
+        self.params = declare(self, 'safety_filter', self.apply_parameter, self.validate_parameter)
+        check_hold(self.params, self.get_name())
         self.clf = model_and_clf(self.params)       # checks the model and the CLF weights now, not at the map
         self.model = self.clf[0]
         self.filter = None
@@ -77,6 +82,10 @@ class SafetyFilterNode(Node):
         else:
             changed = self.filter.set_world(world, changed)
             self.get_logger().info(f'map updated online: {changed} cubes changed, {len(world)} in all')
+
+    def validate_parameter(self, name, value):
+        if name == 'gamma':
+            check_hold(self.params, self.get_name(), gamma=value)
 
     def apply_parameter(self, name, value):
         if name == 'gamma' and self.filter is not None:
@@ -120,12 +129,13 @@ class SafetyFilterNode(Node):
             message = 'no state: hover' if self.x is None else \
                 f"state older than state_timeout ({self.params['state_timeout']} s): hover"
             age = float('nan') if self.x is None else now - self.x_time
+            self.filter.estimator.record(now, self.model.u_eq)        # what the delay prediction must assume
             return self.send(self.model.u_eq, stamp, 'stale_state', diagnostics.ERROR, message, state_age_s=age)
         timeout = commands.nominal_timeout(self.model, self.params['nominal_timeout'])
         nominal_fresh = self.nominal is not None and now - self.u_nom_time <= timeout
         u_nom = self.nominal.u if nominal_fresh else self.model.u_eq
         t0 = time.perf_counter()
-        out = self.filter.step(now, self.x, u_nom)
+        out = self.filter.step(now, self.x, u_nom, stamp=self.measured_at(now))
         solve_ms = 1e3 * (time.perf_counter() - t0)
         message = out.status if nominal_fresh else f'{out.status}; nominal stale: filtering hover'
         level = LEVELS[out.status] if nominal_fresh else max(LEVELS[out.status], diagnostics.WARN)
@@ -133,6 +143,17 @@ class SafetyFilterNode(Node):
                   self.nominal if nominal_fresh else None)
         if self.ticks % 10 == 0:
             self.publish_level_set(out)
+
+    def measured_at(self, now):
+        """The odom's stamp in seconds for the delay compensation, or None (no prediction) if it is more
+        than MAX_PREDICTION old or in the future: then it is on another clock than this node's."""
+        stamp = self.x_stamp.sec + 1e-9 * self.x_stamp.nanosec
+        if 0.0 <= now - stamp <= MAX_PREDICTION:
+            return stamp
+        if self.params['compensate_delay']:
+            self.throttle.warning(f'odom stamp {now - stamp:.3f} s before this node\'s clock: not on the same clock? '
+                                  'state used without delay compensation')
+        return None
 
     def send(self, u, stamp, status, level, message, out=None, u_nom=None, solve_ms=0.0, nominal=None,
              state_age_s=None):

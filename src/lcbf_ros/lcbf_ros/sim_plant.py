@@ -20,7 +20,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from lcbf_core.factory import model_from
+from lcbf_core.factory import model_from, walled
 from lcbf_core.sim import rk4_step
 
 from . import commands, diagnostics
@@ -83,7 +83,7 @@ class SimPlant(Node):
             self.get_logger().warning('non-finite command ignored; holding the last one', throttle_duration_sec=1.0)
 
     def on_map(self, msg):
-        receive_map(self.throttle, self.model.k, msg, lambda world: setattr(self, 'world', world))
+        receive_map(self.throttle, self.model.k, msg, lambda world: setattr(self, 'world', walled(world, self.params)))
 
     def now(self):
         """The stamp for what is published now: simulated time with publish_clock, else the node's clock."""

@@ -1,0 +1,82 @@
+"""The state the filter acts on: a measurement `stamp` old, predicted to now with the model and the inputs
+the filter sent (delay compensation), optionally blended with the model's prediction of it (a fixed-gain
+observer against white measurement noise), and how far off that estimate may be, from the innovations
+(measurement - prediction).  docs/safety.md gives the argument.
+"""
+from collections import deque
+
+import numpy as np
+
+from .sim import rk4_step
+
+SENT_INPUTS = 100        # inputs kept (1 s at 10 ms): an older state is stale for the nodes anyway
+ESTIMATE_GAP = 0.1       # (s) measurements further apart than this restart the observer from the measurement
+INNOVATION_MEMORY = 0.01 # weight of a new innovation in the running mean of their squares (~100 samples)
+
+
+class StateEstimator:
+    """compensate_delay: predict from the stamp to now; measurement_weight w in (0, 1]: the estimate at a
+    new stamp is prediction + w (measurement - prediction), so w = 1 takes the measurement as it is;
+    track_error: keep the running mean of the squared innovations for error_variance()."""
+
+    def __init__(self, model, compensate_delay=True, measurement_weight=1.0, track_error=False):
+        if not 0.0 < measurement_weight <= 1.0:
+            raise ValueError(f'measurement_weight must be in (0, 1], got {measurement_weight!r}')
+        self.model = model
+        self.compensate_delay = bool(compensate_delay)
+        self.weight = float(measurement_weight)
+        self.track_error = bool(track_error)
+        self._innovation_sq = np.zeros(model.n)
+        self._sent = deque(maxlen=SENT_INPUTS)       # (t, u): u was held from t on
+        self._estimate = None                         # (stamp, x) of the last measurement's estimate
+
+    def reset(self):
+        self._sent.clear()
+        self._estimate = None
+        self._innovation_sq = np.zeros(self.model.n)
+
+    def error_variance(self):
+        """Per state component, the variance of the estimate's error under white measurement noise of the
+        innovations' size: with the model exact, innovation variance = 2 R / (2 - w) and error variance
+        = w R / (2 - w) for noise variance R, so error = w / 2 x innovation (docs/safety.md)."""
+        return 0.5 * self.weight * self._innovation_sq
+
+    def record(self, t, u):
+        """The filter returned u at t."""
+        if self._sent and t < self._sent[-1][0]:
+            self.reset()                              # time went back (a reset clock): the record is void
+        self._sent.append((t, np.array(u, float)))
+
+    def state(self, x, stamp, t):
+        """The state to act on at t, from measurement x taken at `stamp` <= t."""
+        if self.weight < 1.0 or self.track_error:
+            x = self._blend(x, stamp)
+        if self.compensate_delay and stamp < t:
+            x = self.predict(x, stamp, t)
+        return x
+
+    def _blend(self, x, stamp):
+        if self._estimate is not None:
+            last_stamp, last = self._estimate
+            if stamp == last_stamp:
+                return last                           # the same measurement again: blended already
+            if last_stamp < stamp <= last_stamp + ESTIMATE_GAP:
+                predicted = self.predict(last, last_stamp, stamp)
+                innovation = x - predicted
+                self._innovation_sq += INNOVATION_MEMORY * (innovation ** 2 - self._innovation_sq)
+                x = predicted + self.weight * innovation
+        self._estimate = (stamp, x)
+        return x
+
+    def predict(self, x, t0, t1):
+        """The model's state at t1 from x at t0 < t1 under the inputs recorded in between (RK4, one step
+        per input held; before the first recorded input, the equilibrium input)."""
+        u, start = self.model.u_eq, t0
+        for t_sent, u_sent in self._sent:
+            if t_sent >= t1:
+                break
+            if t_sent > start:
+                x = rk4_step(self.model, x, u, t_sent - start)
+                start = t_sent
+            u = u_sent
+        return rk4_step(self.model, x, u, t1 - start) if t1 > start else x
