@@ -86,20 +86,23 @@ def band_rows(runs):
                          'h_min': min(r['h_min'] for r in band if r['h_min'] is not None),
                          'clearance_p0': float(clearance.min()), 'clearance_p5': float(np.percentile(clearance, 5)),
                          'clearance_p50': float(np.median(clearance)),
+                         'left_map': sum(r['left_map'] for r in band),
                          'fallback_steps': sum(r['fallback_steps'] for r in band),
+                         'hold_limited_steps': sum(r['hold_limited_steps'] for r in band),
                          'steps': sum(r['steps'] for r in band)})
     return rows
 
 
 def markdown(rows):
-    lines = ['| noise | delay (ms) | estimator | runs | collisions | reached | worst h_true_min | runs with '
-             'h_true < 0 | worst h_min (measured) | min clearance p0 / p5 / p50 (m) | fallback steps |',
-             '|---|---|---|---|---|---|---|---|---|---|---|']
+    lines = ['| noise | delay (ms) | estimator | runs | collisions | reached | left map | worst h_true_min | runs '
+             'with h_true < 0 | worst h_min (measured) | min clearance p0 / p5 / p50 (m) | hold_limited / fallback '
+             '/ all steps |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         lines.append(f"| {r['noise']} | {r['delay_ms']} | {r['estimator']} | {r['runs']} | {r['collisions']} | "
-                     f"{r['reached']} | {r['h_true_min']:.4f} | {r['h_true_negative_runs']} | {r['h_min']:.3f} | "
-                     f"{r['clearance_p0']:.3f} / {r['clearance_p5']:.3f} / {r['clearance_p50']:.3f} | "
-                     f"{r['fallback_steps']} / {r['steps']} |")
+                     f"{r['reached']} | {r['left_map']} | {r['h_true_min']:.5f} | {r['h_true_negative_runs']} | "
+                     f"{r['h_min']:.3f} | {r['clearance_p0']:.3f} / {r['clearance_p5']:.3f} / "
+                     f"{r['clearance_p50']:.3f} | {r['hold_limited_steps']} / {r['fallback_steps']} / {r['steps']} |")
     return '\n'.join(lines) + '\n'
 
 

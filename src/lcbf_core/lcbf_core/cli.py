@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from .factory import make_baseline, make_filter, make_planner, walled, world_from
+from .factory import make_baseline, make_filter, make_planner, make_sensed_map, walled, world_from
 from .maps import MapError, check_free, load_map
 from .params import ConfigError, load_config
 from .report import write_run
@@ -40,6 +40,9 @@ def parser():
     p.add_argument('--duration', type=float, help='longest flight (s)')
     p.add_argument('--noise', type=float, help='std. dev. of the measurement noise')
     p.add_argument('--delay', type=float, help='measurement delay (s)')
+    p.add_argument('--unknown', action='store_true',
+                   help="start with an empty map and build it from the simulated sensor (sim_plant's sensor_*; "
+                        "map_server's voxel_size, hit_threshold, clear_by_rays, publish_period)")
     p.add_argument('--out', required=True, help='output directory')
     return p
 
@@ -51,17 +54,22 @@ def make_safety(method, config, world):
 
 
 def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noise=None, delay=None,
-             progress=None):
-    """One scenario from a loaded config: returns (model, ScenarioResult)."""
+             progress=None, unknown=False):
+    """One scenario from a loaded config: returns (model, ScenarioResult).  unknown: the filter and the planner
+    know only what the simulated sensor has shown them of `world`."""
     sim, scen = config['sim_plant'], config['lcbf_sim']
     duration = scen['duration'] if duration is None else duration
     noise = sim['noise'] if noise is None else noise
     delay = sim['delay'] if delay is None else delay
     if duration <= 0 or noise < 0 or delay < 0:
         raise ConfigError('--duration must be positive, --noise and --delay non-negative')
+    if unknown and method != 'lcbf':
+        raise ConfigError('--unknown flies the lcbf filter only: the baselines take no map updates')
     world = walled(world, config['safety_filter'])          # the collision check counts them too
-    safety = make_safety(method, config, world)
-    planner = make_planner(config, world, seed=seed)
+    sensed = make_sensed_map(config, world, seed) if unknown else None
+    known = sensed.empty() if unknown else world
+    safety = make_safety(method, config, known)
+    planner = make_planner(config, known, seed=seed)
     planner.set_goal(goal)
     if not planner.plan(start):
         raise NoRoute(f'no route from {start.tolist()} to {goal.tolist()} at any clearance from '
@@ -75,7 +83,7 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
                           control_period=config['safety_filter']['switch_period'],
                           dt=sim['integration_step'], robot_radius=sim['robot_radius'],
                           goal_tolerance=config['planner']['goal_tolerance'], noise=noise, delay=delay,
-                          seed=seed, method=method, progress=progress)
+                          seed=seed, method=method, progress=progress, sensed=sensed)
     return planner.model, result
 
 
@@ -100,7 +108,7 @@ def run(args):
         config['planner']['nominal'] = args.nominal
     progress = print_progress if sys.stderr.isatty() else None
     model, result = simulate(config, world, start, goal, seed, args.method, args.duration, args.noise,
-                             args.delay, progress)
+                             args.delay, progress, args.unknown)
     if progress:
         print(file=sys.stderr)
     return write_run(args.out, model, world, result, start, goal, title=f'{args.method}, seed {seed}')

@@ -6,6 +6,7 @@ from .baselines import ApfECBF, DistanceECBF
 from .filter import LyapunovCBFFilter
 from .maps import MapError, load_map, random_cubes
 from .planner import NominalPlanner
+from .sensing import SensedMap, VoxelMap, make_sensor
 from .world import CubeWorld
 
 
@@ -23,7 +24,7 @@ def clf_weights(model, filter_cfg):
 
 def world_from(map_cfg):
     """The map file's world, or the random world the map_server section describes."""
-    if map_cfg['map_file']:
+    if map_cfg['map_file'] and map_cfg['source'] != 'random':
         return load_map(map_cfg['map_file'])
     lo, hi = np.array(map_cfg['bounds_min']), np.array(map_cfg['bounds_max'])
     if lo.shape != hi.shape or np.any(hi <= lo):
@@ -78,3 +79,13 @@ def make_baseline(method, config, world):
     if method == 'apf_cbf_qp':
         return ApfECBF(model, world, robot_radius=radius)
     raise ValueError(f'unknown method {method!r}')
+
+
+def make_sensed_map(config, truth, seed=0):
+    """lcbf-sim's unknown-map mode: the sim_plant section's sensor (a lidar if it has none) over `truth`,
+    voxelised as the map_server section says, over the truth's bounds."""
+    sim, server = config['sim_plant'], config['map_server']
+    sensor = make_sensor(truth.k, 'lidar' if sim['sensor'] == 'none' else sim['sensor'], sim['sensor_range'],
+                         sim['sensor_noise'], sim['sensor_fov'])
+    voxels = VoxelMap(truth.bounds, server['voxel_size'], server['hit_threshold'], server['clear_by_rays'])
+    return SensedMap(truth, sensor, voxels, 1.0 / sim['sensor_rate'], server['publish_period'], seed)

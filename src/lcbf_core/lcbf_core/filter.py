@@ -23,6 +23,7 @@ from .sim import rk4_step
 HOLD_ITERATIONS = 4          # re-solves of (18) with a tightened constraint per step; then infeasible
 
 OK = 'ok'
+HOLD_LIMITED = 'hold_limited'
 FALLBACK_INFEASIBLE = 'fallback_infeasible'
 FALLBACK_OUTSIDE = 'fallback_outside'
 INVALID_INPUT = 'invalid_input'
@@ -33,7 +34,8 @@ class FilterOutput:
     """One step's result.
 
     u (m,) the safe input; h = h_j(x) of the active CBF; q (k,) the active lattice point;
-    status one of 'ok', 'fallback_infeasible', 'fallback_outside', 'invalid_input';
+    status one of 'ok', 'hold_limited' ((18) holds, the condition over the hold could not: the input doing
+    the most for it), 'fallback_infeasible', 'fallback_outside', 'invalid_input';
     n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 at the last switch;
     switched: whether this step re-selected q; constraint_residual: Lf h + Lg h u + gamma h
     (>= 0 when the CBF condition holds).
@@ -157,32 +159,42 @@ class LyapunovCBFFilter:
         Py = self.P @ (x - self.T @ q)
         Lf = -float(Py @ self.model.f(x))
         a = -(Py @ self.model.g(x))                                         # Lg h
-        h_robust = h - self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance()))
+        h_robust = h - self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance())) \
+            if self.noise_margin else h
         beta = -self.gamma * h_robust - Lf
         u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)   # (18)
-        if feasible and self.enforce_over_hold:
-            u, feasible = self._hold(x, q, h, h - h_robust, u_nom, a, beta, u)
         if not feasible:
             return self._fallback(x, FALLBACK_INFEASIBLE, switched)
-        return self._output(u, h, OK, switched, float(a @ u + Lf + self.gamma * h))     # (18)'s own residual
+        status = OK
+        if self.enforce_over_hold and not self._hold_met(x, q, h, h - h_robust, u):
+            u, status = self._hold(x, q, h, h - h_robust, u_nom, a, beta, u)
+        return self._output(u, h, status, switched, float(a @ u + Lf + self.gamma * h))  # (18)'s own residual
+
+    def _ahead(self, x, q, u):
+        """h_j at the model's state one switch period ahead under the held u."""
+        return self.cache.at(self.active) - self.lattice.V_at(rk4_step(self.model, x, u, self.switch_period), q)
+
+    def _hold_met(self, x, q, h, margin, u):
+        """h_j - margin >= (1 - gamma dt) (h - margin) one switch period ahead: the integrated form of (18)
+        (docs/safety.md)."""
+        return self._ahead(x, q, u) - margin >= (1.0 - self.gamma * self.switch_period) * (h - margin)
 
     def _hold(self, x, q, h, margin, u_nom, a, beta, u):
-        """Tighten (18) until the model's state one switch period ahead under the held u keeps
-        h_j - margin >= (1 - gamma dt) (h - margin), the integrated form of (18) (docs/safety.md).
-        Along the hold d h_j / d(a'u) is dt to first order, so a deficit e asks for a'u larger by e / dt."""
+        """Tighten (18) until _hold_met.  Along the hold d h_j / d(a'u) is dt to first order, so a deficit e
+        asks for a'u larger by e / dt.  Returns (u, 'ok'); when no input in the box meets it (or after
+        HOLD_ITERATIONS), (u, 'hold_limited') with u the one of the last try and the CLF's LQR law toward q_j
+        that leaves h_j the larger one period ahead."""
         dt = self.switch_period
-        D = self.cache.at(self.active) - margin
         target = (1.0 - self.gamma * dt) * (h - margin)
-        for tries in range(HOLD_ITERATIONS + 1):
-            deficit = target - (D - self.lattice.V_at(rk4_step(self.model, x, u, dt), q))
-            if deficit <= 0.0:
-                return u, True
-            if tries == HOLD_ITERATIONS:
-                return u, False
-            beta = max(beta, float(a @ u)) + deficit / dt
+        for _ in range(HOLD_ITERATIONS):
+            beta = max(beta, float(a @ u)) + (target - (self._ahead(x, q, u) - margin)) / dt
             u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)
             if not feasible:
-                return u, False
+                break                                  # u: the solver's box point with the largest a'u
+            if self._hold_met(x, q, h, margin, u):
+                return u, OK
+        lqr = clf.lqr_law(self.model, self.K_lqr, x, q)
+        return (u if self._ahead(x, q, u) >= self._ahead(x, q, lqr) else lqr), HOLD_LIMITED
 
     def _switch(self, x):
         """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0; False if none.

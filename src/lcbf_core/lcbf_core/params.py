@@ -38,6 +38,9 @@ STAMPED = Param('enable_stamped_cmd_vel', True, 'velocity models: cmd_vel and cm
 
 SECTIONS = {
     'map_server': (
+        Param('source', 'file', 'where the map comes from: file (map_file; empty: a random map), random (random_*), '
+              'pointcloud (PointCloud2 on points, voxelised), occupancy_grid (nav_msgs/OccupancyGrid on map)',
+              choices=('file', 'random', 'pointcloud', 'occupancy_grid'), read_only=True),
         Param('map_file', '', 'YAML map file (relative paths: to the config file); empty: random map',
               read_only=True),
         Param('random_count', 0, 'cubes of a random map when map_file is empty', 0, 100000, read_only=True),
@@ -49,8 +52,18 @@ SECTIONS = {
               read_only=True),
         Param('reveal_radius', 0.0, 'publish only cubes seen within this distance of the robot (m); 0: all',
               0.0, 1e6, read_only=True),
-        Param('publish_period', 1.0, 'how often reveal mode checks for newly seen cubes (s)', 0.01, 60.0,
+        Param('publish_period', 0.5, 'reveal and pointcloud sources: how often the map is checked and, if it changed, '
+              'published (s)', 0.01, 60.0, read_only=True),
+        Param('voxel_size', 0.5, 'pointcloud: edge of a voxel (m); the voxel map spans bounds_min .. bounds_max',
+              0.01, 10.0, read_only=True),
+        Param('hit_threshold', 2, 'pointcloud: returns in a voxel before it counts as occupied', 1, 100,
               read_only=True),
+        Param('clear_by_rays', True, 'pointcloud: each scan whose rays pass through a voxel takes a count off it, '
+              'so an obstacle that moved away disappears', read_only=True),
+        Param('occupied_threshold', 65, 'occupancy_grid: cells at or above this (0-100) are obstacles', 0, 100,
+              read_only=True),
+        Param('grid_height', 2.0, 'occupancy_grid, 3-D robots: each occupied cell becomes a column of cubes this tall '
+              '(m)', 0.01, 1000.0, read_only=True),
     ),
     'planner': (
         MODEL,
@@ -120,6 +133,15 @@ SECTIONS = {
         Param('delay', 0.0, 'age of the state published on odom (s)', 0.0, 1.0),
         RADIUS,
         WALLS,
+        Param('sensor', 'none', 'simulated range sensor, PointCloud2 on points in base_link: none, lidar (all '
+              'around, sensor_fov high; planar robots: a planar scan) or camera (a forward depth frustum)',
+              choices=('none', 'lidar', 'camera'), read_only=True),
+        Param('sensor_range', 6.0, 'range of the simulated sensor (m)', 0.1, 100.0, read_only=True),
+        Param('sensor_rate', 10.0, 'scans per second of the simulated sensor (Hz, simulated time)', 0.1, 100.0,
+              read_only=True),
+        Param('sensor_noise', 0.0, 'std. dev. of the simulated range noise (m)', 0.0, 1.0, read_only=True),
+        Param('sensor_fov', 30.0, 'vertical field of view of the simulated lidar (degrees)', 1.0, 180.0,
+              read_only=True),
         Param('cmd_timeout', 0.1, 'a command older than this is not obeyed: hover (the equilibrium input), as an '
               "autopilot's command timeout does (s)", 1e-3, 10.0),
         Param('publish_clock', False, 'publish simulated time on /clock (run the other nodes with use_sim_time)',

@@ -295,6 +295,22 @@ class NominalPlanner:
         self.world, self._grids, self.grid = world, {self.plan_clearance: grid}, grid
         self._forget_route()
 
+    def update_world(self, world):
+        """A map that grew or changed under way (a sensor's): plan on it from now on, but keep the route, and
+        with it the progress monitor, while the route stays free at the clearance it was planned at.
+        ValueError (the world kept) as set_world.  Returns whether the route was dropped (a replan follows)."""
+        grid = OccupancyGrid(world, self.grid_cell, self.robot_radius + self.plan_clearance)
+        old_clearance = self.clearance_used
+        self.world, self._grids, self.grid = world, {self.plan_clearance: grid}, grid
+        if self.path is None:
+            return False
+        used = self._grid(old_clearance)
+        if all(segment_free(used, a, b) for a, b in zip(self.route_points[:-1], self.route_points[1:])):
+            self.grid = used
+            return False
+        self.route = self.route_points = self.path = None
+        return True
+
     def set_goal(self, goal):
         self.goal = np.asarray(goal, float)
         self._forget_route()

@@ -50,7 +50,8 @@ class ScenarioResult:
             'h_true_min': least(self.h_true),
             'filter_step_ms': {name: round(float(np.percentile(self.step_ms, pct)), 4)
                                for name, pct in (('p50', 50), ('p99', 99), ('max', 100))},
-            'fallback_steps': int(np.sum(statuses != 'ok')),
+            'fallback_steps': int(np.sum((statuses != 'ok') & (statuses != 'hold_limited'))),
+            'hold_limited_steps': int(np.sum(statuses == 'hold_limited')),
             'steps': len(self.t),
             'method': self.method,
             'seed': int(self.seed),
@@ -63,7 +64,7 @@ def least(values):
 
 def run_scenario(model, world, safety, planner, start, goal, duration, control_period=0.01, dt=1e-3,
                  robot_radius=0.2, goal_tolerance=0.5, noise=0.0, delay=0.0, seed=0, method='lcbf',
-                 progress=None):
+                 progress=None, sensed=None):
     """Fly start -> goal for at most `duration` s; stops at the goal, on a collision, or more than
     1 m outside the map's bounds (left_map).
 
@@ -72,6 +73,8 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     held in between, and RK4 integrates at dt; the clearance is checked after every RK4 step.
     noise: standard deviation of the noise added to every measured state component; delay (s): age of
     the state the controller sees.  progress(fraction) is called about once a second of sim time.
+    sensed: a sensing.SensedMap; then the filter and the planner know only the map it builds from the true
+    position (safety.set_world, planner.update_world), while collisions are checked against `world`.
     """
     rng = np.random.default_rng(seed + 7919)
     substeps = max(1, int(round(control_period / dt)))
@@ -86,6 +89,11 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     n_steps = int(round(duration / control_period))
     for i in range(n_steps):
         t = i * control_period
+        if sensed is not None:
+            seen = sensed.update(t, x[pos])
+            if seen is not None:
+                safety.set_world(seen)
+                planner.update_world(seen)
         measured = history[0] + rng.normal(size=model.n) * noise if noise > 0 else history[0]
         u_nom = planner.command(measured, t).u
         t0 = time.perf_counter()

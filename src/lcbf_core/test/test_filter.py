@@ -77,7 +77,7 @@ def test_infeasible_qp_falls_back_to_clipped_lqr(uav):
     world = CubeWorld([[3.0, 0.0, 0.0]], [2.0])
     K = clf.lqr_gain(model, P)
     rng = np.random.default_rng(0)
-    seen = 0
+    seen = limited = 0
     for _ in range(3000):
         x = model.equilibrium([rng.uniform(-1, 1.5), rng.uniform(-1, 1), rng.uniform(-1, 1)])
         x += rng.normal(size=10) * np.array([0, 1.5, 0.2, 2, 0, 0.3, 0.05, 0.5, 0, 0.3])
@@ -87,9 +87,13 @@ def test_infeasible_qp_falls_back_to_clipped_lqr(uav):
             seen += 1
             expected = np.clip(model.u_eq - K @ (x - model.equilibrium(out.q)), model.u_min, model.u_max)
             np.testing.assert_allclose(out.u, expected)
+        elif out.status == 'hold_limited':        # (18) met, the hold not: the tightened try or the LQR law
+            lqr = np.clip(model.u_eq - K @ (x - model.equilibrium(out.q)), model.u_min, model.u_max)
+            assert out.constraint_residual >= -1e-9 or np.allclose(out.u, lqr)
+            limited += 1
         else:
             assert out.status in ('ok', 'fallback_outside')
-    assert seen > 0
+    assert seen > 0 and limited > 0
 
 
 def test_switching_at_most_once_per_period(uav, random_world):
