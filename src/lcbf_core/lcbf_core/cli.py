@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 
-from .factory import make_baseline, make_filter, make_planner, make_sensed_map, walled, world_from
+from .factory import make_baseline, make_filter, make_planner, make_sensed_map, model_from, truth_from, walled
 from .maps import MapError, check_free, load_map
 from .params import ConfigError, load_config
 from .report import write_run
@@ -30,7 +30,7 @@ class OneLineParser(argparse.ArgumentParser):
 def parser():
     p = OneLineParser(prog='lcbf-sim', description=__doc__)
     p.add_argument('--config', required=True, help='parameter file, e.g. config/uav3d_sim.yaml')
-    p.add_argument('--map', help="map file replacing the config's map")
+    p.add_argument('--map', help="map file replacing the config's map (ours, or Nav2's YAML + PGM)")
     p.add_argument('--start', nargs='+', type=float, metavar='X', help='start position X Y [Z] (m)')
     p.add_argument('--goal', nargs='+', type=float, metavar='X', help='goal position X Y [Z] (m)')
     p.add_argument('--seed', type=int, help='seed of the nominal and the noise')
@@ -93,7 +93,7 @@ def print_progress(fraction):
 
 def run(args):
     config = load_config(args.config)
-    world = load_map(args.map) if args.map else world_from(config['map_server'])
+    world = load_map(args.map, model_from(config['safety_filter']).k) if args.map else truth_from(config)
     world = walled(world, config['safety_filter'])
     k = world.k
     start = np.array(args.start if args.start else config['sim_plant']['start'], float)

@@ -34,6 +34,13 @@ def world_from(map_cfg):
     return CubeWorld(centers, sizes, bounds=(lo, hi))
 
 
+def truth_from(config):
+    """The world as it is: sim_plant's map_file when set (the map server then builds its own from a sensor),
+    else the map server's."""
+    path = config['sim_plant']['map_file']
+    return load_map(path, model_from(config['sim_plant']).k) if path else world_from(config['map_server'])
+
+
 def model_from(section):
     """The section's model with its model_constants."""
     return models.from_constants(section['model'], section['model_constants'])

@@ -133,6 +133,8 @@ SECTIONS = {
         Param('delay', 0.0, 'age of the state published on odom (s)', 0.0, 1.0),
         RADIUS,
         WALLS,
+        Param('map_file', '', 'the true map for the collision check and the sensor (YAML, ours or Nav2\'s; relative '
+              'paths: to the config file); empty: the cubes on map/obstacles', read_only=True),
         Param('sensor', 'none', 'simulated range sensor, PointCloud2 on points in base_link: none, lidar (all '
               'around, sensor_fov high; planar robots: a planar scan) or camera (a forward depth frustum)',
               choices=('none', 'lidar', 'camera'), read_only=True),
@@ -247,7 +249,8 @@ def load_config(path):
             raise ConfigError(f'{path}: {section}: expected "ros__parameters:" with a mapping')
         config[section] = section_values(section, given, f'{path}: {section}')
     check_hold(config['safety_filter'], f'{path}: safety_filter')
-    map_file = config['map_server']['map_file']
-    if map_file and not os.path.isabs(map_file):
-        config['map_server']['map_file'] = os.path.join(os.path.dirname(os.path.abspath(path)), map_file)
+    for section in ('map_server', 'sim_plant'):
+        map_file = config[section]['map_file']
+        if map_file and not os.path.isabs(map_file):
+            config[section]['map_file'] = os.path.join(os.path.dirname(os.path.abspath(path)), map_file)
     return config

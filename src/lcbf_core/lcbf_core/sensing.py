@@ -1,6 +1,6 @@
-"""Maps from sensors: what a range sensor on the robot sees of a CubeWorld (ray casting), the voxel map
-built from such points, and occupancy grids turned into cubes.  Voxels are cubes, so the filter's
-margins and its D(q) cache apply to them as they are.
+"""Maps from sensors: what a range sensor on the robot sees of a CubeWorld (ray casting) and the voxel map
+built from such points.  Voxels are cubes, so the filter's margins and its D(q) cache apply to them as
+they are.
 """
 import math
 
@@ -132,12 +132,12 @@ class VoxelMap:
         return np.ravel_multi_index(cells[inside].T, self.dims)
 
     def integrate(self, origin, points):
-        """Add one scan: points (M, k) in the map frame, returned from `origin` (k,).  Returns whether the
-        occupied set changed."""
+        """Add one scan: points (M, k) in the map frame, returned from `origin` (k,; None: unknown, so nothing
+        is cleared).  Returns whether the occupied set changed."""
         flat = self.counts.reshape(-1)
         hit = self._index(points)
         changed = False
-        if self.clear_by_rays and len(points):
+        if self.clear_by_rays and origin is not None and len(points):
             passed = np.zeros(flat.size, bool)
             passed[self._passed(np.asarray(origin, float), points)] = True
             passed[hit] = False
@@ -166,22 +166,6 @@ class VoxelMap:
         centers = self.occupied_centers()
         return CubeWorld(centers, np.full(len(centers), self.size), bounds=(self.lo, self.hi), frame_id=frame_id,
                          walls=walls)
-
-
-def grid_to_cubes(occupied, resolution, origin, k=2, height=2.0):
-    """Cells of a 2-D occupancy grid (occupied: bool (rows, cols), row = y, col = x, as nav_msgs/OccupancyGrid
-    and Nav2's map files have them) as squares of edge `resolution` (k = 2), or as columns of cubes of that
-    edge from z = 0 up to `height` (k = 3).  origin: the (x, y) of cell (0, 0)'s corner.
-    Returns (centers (N, k), sizes (N,))."""
-    rows, cols = np.nonzero(np.asarray(occupied, bool))
-    xy = np.asarray(origin, float)[:2] + (np.stack([cols, rows], axis=1) + 0.5) * resolution
-    if k == 2:
-        return xy, np.full(len(xy), float(resolution))
-    layers = max(1, int(math.ceil(height / resolution - 1e-9)))
-    z = (np.arange(layers) + 0.5) * resolution
-    centers = np.concatenate([np.column_stack([xy, np.full(len(xy), zi)]) for zi in z]) if len(xy) else \
-        np.zeros((0, 3))
-    return centers, np.full(len(centers), float(resolution))
 
 
 class SensedMap:

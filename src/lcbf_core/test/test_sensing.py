@@ -3,12 +3,11 @@ clearing, occupancy grids as cubes."""
 import numpy as np
 import pytest
 
-from lcbf_core.maps import random_cubes
+from lcbf_core.maps import grid_to_cubes, random_cubes
 from lcbf_core.sensing import (
     VoxelMap,
     camera_directions,
     cast_rays,
-    grid_to_cubes,
     lidar_directions,
     make_sensor,
     planar_directions,
@@ -91,3 +90,45 @@ def test_an_occupancy_grid_becomes_squares_or_columns():
     assert sorted(map(tuple, centers)) == [(-0.75, 3.25), (0.75, 2.75)] and np.all(sizes == 0.5)
     centers, sizes = grid_to_cubes(occupied, 0.5, (-1.0, 2.0), k=3, height=1.2)
     assert len(centers) == 6 and centers[:, 2].max() == pytest.approx(1.25)
+
+
+def write_nav2_map(tmp_path, plain=False):
+    """A 12 x 12 m room in Nav2's map format at 0.1 m: walls all round, a wall at x = 5 m with a 2 m door,
+    and one occupied pixel at the image's top-left corner (row 0 is the top: y high, x low)."""
+    img = np.full((120, 120), 254, np.uint8)                       # free
+    img[:, :2] = img[:, -2:] = img[:2, :] = img[-2:, :] = 0       # occupied
+    img[:, 60:62] = 0
+    img[50:70, 60:62] = 254                                        # the door: image rows 50-70 are y 4 .. 6 m
+    img[2:4, 2:4] = 205                                            # unknown: not an obstacle
+    img[5, 10] = 0                                                 # y = 12 - 0.55 m, x = 1.05 m (origin -1, -1)
+    header = b'P5\n# room\n120 120\n255\n' if not plain else b'P2\n120 120\n255\n'
+    body = img.tobytes() if not plain else ' '.join(map(str, img.reshape(-1))).encode()
+    (tmp_path / 'room.pgm').write_bytes(header + body)
+    (tmp_path / 'room.yaml').write_text('image: room.pgm\nmode: trinary\nresolution: 0.1\norigin: [-1.0, -1.0, 0.0]\n'
+                                        'negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.25\n')
+    return tmp_path / 'room.yaml'
+
+
+@pytest.mark.parametrize('plain', [False, True])
+def test_a_nav2_map_file_loads_as_nav2_reads_it(tmp_path, plain):
+    from lcbf_core.maps import load_map
+    world = load_map(write_nav2_map(tmp_path, plain))
+    assert world.k == 2 and np.allclose(world.bounds[0], [-1, -1]) and np.allclose(world.bounds[1], [11, 11])
+    assert world.distance([[0.05, 11.0 - 0.55]])[0] <= 0.0         # the top-left pixel, row 0 = the top
+    assert world.distance([[0.05, 0.55]])[0] > 0.0                 # not mirrored
+    assert world.distance([[-0.75, -0.75]])[0] > 0.0               # unknown (205) is no obstacle
+    assert world.distance([[5.1, 5.0]])[0] > 0.5                   # the door
+    assert world.distance([[5.1, 2.0]])[0] <= 0.0                  # the wall
+    assert len(load_map(tmp_path / 'room.yaml', k=3).centers) == 20 * len(world.centers)   # 2 m columns
+
+
+def test_the_planar_robot_flies_through_a_nav2_map_in_lcbf_sim(tmp_path, capsys):
+    import json
+
+    from lcbf_core.cli import main
+    path = write_nav2_map(tmp_path)
+    code = main(['--config', 'config/planar_sim.yaml', '--map', str(path), '--start', '2', '3',
+                 '--goal', '8', '3', '--duration', '60', '--out', str(tmp_path / 'out')])
+    summary = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    print(f"nav2 map: {summary['time_to_goal_s']} s, clearance {summary['min_clearance_m']} m")
+    assert code == 0 and summary['reached_goal'] and not summary['collided'] and summary['min_clearance_m'] > 0

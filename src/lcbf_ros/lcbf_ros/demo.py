@@ -178,12 +178,12 @@ def _summarise(rig, flight, reached, t_goal, model, world, start, goal, radius, 
 
 
 def fly(rig, config_path, out_dir, timeout, domain_id):
-    from lcbf_core.factory import model_from, world_from
+    from lcbf_core.factory import model_from, truth_from
     from lcbf_core.params import load_config
 
     config = load_config(config_path)
     model = model_from(config['safety_filter'])
-    world = world_from(config['map_server'])
+    world = truth_from(config)
     start = np.array(config['sim_plant']['start'], float)
     goal = np.array(config['lcbf_sim']['goal'], float)
     radius, tolerance = config['sim_plant']['robot_radius'], config['planner']['goal_tolerance']

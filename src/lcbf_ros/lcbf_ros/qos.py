@@ -7,6 +7,8 @@
 - NEWEST, for our own subscriptions to state and commands: best effort, depth 1.  Only the newest
   matters: a lost odom or nominal is replaced 10 ms later, while retransmitting it over a lossy link
   would hold the fresh one up behind it.  (A best-effort reader takes a reliable writer's messages.)
+- SENSOR, for our subscription to point clouds: best effort, depth 5, as ROS's sensor-data profile: a
+  lost scan is no loss when the next comes 0.1 s later, and a few may queue while one is voxelised.
 - GOAL: reliable, depth 1: a goal is sent once.
 - CLOCK: as rclpy's time source subscribes to /clock.
 """
@@ -15,5 +17,6 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STREAM = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+SENSOR = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 GOAL = STREAM
 CLOCK = NEWEST

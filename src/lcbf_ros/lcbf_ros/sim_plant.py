@@ -2,11 +2,14 @@
 (1 ms), holding the last safe command (cmd/safe, or cmd_vel for a velocity model; hover before the
 first, and once it is older than cmd_timeout, as an autopilot's own command timeout), publishes odom
 at odom_rate and sim/collision (latched) against the cubes of map/obstacles inflated by the robot
-radius.  ~/reset (std_srvs/Trigger) puts it back at the start.
+radius (or against map_file, the truth, when set).  ~/reset (std_srvs/Trigger) puts it back at the start.
+With a sensor, it publishes what a range sensor on the robot sees of the truth on points
+(PointCloud2 in base_link) at sensor_rate.
 
 With publish_clock it is the graph's clock: simulated time starts at 0, runs real_time_factor times
 as fast as the wall clock and goes out on /clock, so the other nodes run with use_sim_time."""
 import collections
+import os
 import time
 
 import numpy as np
@@ -16,16 +19,20 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from lcbf_core.factory import model_from, walled
+from lcbf_core.maps import load_map
+from lcbf_core.sensing import make_sensor
 from lcbf_core.sim import rk4_step
 
 from . import commands, diagnostics
-from .conversions import receive_map, state_to_odom
-from .node_params import declare
+from .conversions import receive_map, rotation, state_to_odom, to_enu
+from .node_params import declare, params_file_dir
+from .pointcloud import points_to_cloud
 from .qos import CLOCK, LATCHED, STREAM
 from .spin import spin_node
 
@@ -50,7 +57,17 @@ class SimPlant(Node):
         self.odom_pub = self.create_publisher(Odometry, 'odom', STREAM)
         self.collision_pub = self.create_publisher(Bool, 'sim/collision', LATCHED)
         commands.subscribe(self, self.model, 'safe', self.on_command, self.params['enable_stamped_cmd_vel'])
-        self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED, raw=True)
+        if self.params['map_file']:
+            path = self.params['map_file']
+            path = path if os.path.isabs(path) else os.path.join(params_file_dir(), path)
+            self.world = walled(load_map(path, self.model.k), self.params)
+        else:
+            self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED, raw=True)
+        self.sensor = None if self.params['sensor'] == 'none' else make_sensor(
+            self.model.k, self.params['sensor'], self.params['sensor_range'], self.params['sensor_noise'],
+            self.params['sensor_fov'])
+        self.points_pub = self.create_publisher(PointCloud2, 'points', STREAM) if self.sensor else None
+        self.next_scan = 0.0
         self.create_service(Trigger, '~/reset', self.on_reset)
         self.reset()
         # As the clock's source it ticks on the wall clock, whatever use_sim_time says.
@@ -129,6 +146,16 @@ class SimPlant(Node):
             seen = seen + self.rng.normal(size=self.model.n) * self.params['noise']
         stamp = self.now() - Duration(nanoseconds=int((self.sim_time - seen_at) * 1e9))
         self.odom_pub.publish(state_to_odom(self.model, seen, stamp.to_msg()))
+        if self.sensor is not None and self.world is not None and self.sim_time >= self.next_scan:
+            self.next_scan = self.sim_time + 1.0 / self.params['sensor_rate']
+            self.publish_scan()
+
+    def publish_scan(self):
+        """What the sensor sees from the true state now, in base_link: the true pose's frame."""
+        points = self.sensor.scan(self.world, self.x[list(self.model.position_index)], self.rng)
+        body = self.model.body(self.x)
+        in_body = to_enu(self.model.k, points) @ rotation(body.roll, body.pitch)      # R' p, row-wise
+        self.points_pub.publish(points_to_cloud(in_body, self.now().to_msg(), 'base_link'))
 
 
 def main(args=None):
