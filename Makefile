@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 # What a user's shell has after `source install/setup.bash`: the installed packages, not the sources.
 INSTALLED := env -u PYTHONPATH bash -c '. install/setup.bash && exec "$$0" "$$@"'
 
-.PHONY: setup build test bench demo demo-tello demo-unknown sim reproduce navigation campaign soak clean
+.PHONY: setup build test bench demo demo-tello demo-unknown sim reproduce navigation campaign unknown soak clean
 
 setup: $(STAMP)
 
@@ -43,6 +43,9 @@ navigation: setup
 
 campaign: setup
 	$(PY) scripts/campaign.py
+
+unknown: setup
+	$(PY) scripts/unknown.py
 
 demo: build
 	$(INSTALLED) $(PY) -m lcbf_ros.demo --out out/demo

@@ -5,7 +5,7 @@ map_server:
     source: pointcloud
     bounds_min: [0.0, 0.0, 0.0]
     bounds_max: [30.0, 30.0, 30.0]
-    voxel_size: 0.5
+    voxel_size: 0.25
     hit_threshold: 2
     clear_by_rays: true
     publish_period: 0.5
@@ -44,7 +44,7 @@ sim_plant:
     sensor: lidar
     sensor_range: 6.0
     sensor_rate: 10.0
-    sensor_fov: 60.0
+    sensor_fov: 90.0                 # +-45 degrees: the flight climbs at 35 degrees; 30 missed cubes above
 lcbf_sim:
   ros__parameters:
     goal: [27.0, 27.0, 27.0]

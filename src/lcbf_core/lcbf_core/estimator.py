@@ -3,6 +3,7 @@ the filter sent (delay compensation), optionally blended with the model's predic
 observer against white measurement noise), and how far off that estimate may be, from the innovations
 (measurement - prediction).  docs/safety.md gives the argument.
 """
+import itertools
 from collections import deque
 
 import numpy as np
@@ -71,12 +72,14 @@ class StateEstimator:
     def predict(self, x, t0, t1):
         """The model's state at t1 from x at t0 < t1 under the inputs recorded in between (RK4, one step
         per input held; before the first recorded input, the equilibrium input)."""
-        u, start = self.model.u_eq, t0
-        for t_sent, u_sent in self._sent:
+        sent = self._sent
+        i = len(sent) - 1
+        while i >= 0 and sent[i][0] > t0:          # back from the newest: the input held at t0
+            i -= 1
+        u, start = (sent[i][1] if i >= 0 else self.model.u_eq), t0
+        for t_sent, u_sent in itertools.islice(sent, i + 1, None):
             if t_sent >= t1:
                 break
-            if t_sent > start:
-                x = rk4_step(self.model, x, u, t_sent - start)
-                start = t_sent
-            u = u_sent
+            x = rk4_step(self.model, x, u, t_sent - start)
+            u, start = u_sent, t_sent
         return rk4_step(self.model, x, u, t1 - start) if t1 > start else x

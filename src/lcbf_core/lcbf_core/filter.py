@@ -34,8 +34,8 @@ class FilterOutput:
     """One step's result.
 
     u (m,) the safe input; h = h_j(x) of the active CBF; q (k,) the active lattice point;
-    status one of 'ok', 'hold_limited' ((18) holds, the condition over the hold could not: the input doing
-    the most for it), 'fallback_infeasible', 'fallback_outside', 'invalid_input';
+    status one of 'ok', 'hold_limited' ((18) can be met, the condition over the hold cannot: the LQR law),
+    'fallback_infeasible', 'fallback_outside', 'invalid_input';
     n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 at the last switch;
     switched: whether this step re-selected q; constraint_residual: Lf h + Lg h u + gamma h
     (>= 0 when the CBF condition holds).
@@ -181,20 +181,19 @@ class LyapunovCBFFilter:
 
     def _hold(self, x, q, h, margin, u_nom, a, beta, u):
         """Tighten (18) until _hold_met.  Along the hold d h_j / d(a'u) is dt to first order, so a deficit e
-        asks for a'u larger by e / dt.  Returns (u, 'ok'); when no input in the box meets it (or after
-        HOLD_ITERATIONS), (u, 'hold_limited') with u the one of the last try and the CLF's LQR law toward q_j
-        that leaves h_j the larger one period ahead."""
+        asks for a'u larger by e / dt.  Returns (u, 'ok'); when no input in the box meets it, or
+        HOLD_ITERATIONS tries do not, (the CLF's LQR law toward q_j, clipped, 'hold_limited'): the fallback
+        of an infeasible (18), which makes V fall and so h rise (App. A)."""
         dt = self.switch_period
         target = (1.0 - self.gamma * dt) * (h - margin)
         for _ in range(HOLD_ITERATIONS):
             beta = max(beta, float(a @ u)) + (target - (self._ahead(x, q, u) - margin)) / dt
             u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)
             if not feasible:
-                break                                  # u: the solver's box point with the largest a'u
+                break
             if self._hold_met(x, q, h, margin, u):
                 return u, OK
-        lqr = clf.lqr_law(self.model, self.K_lqr, x, q)
-        return (u if self._ahead(x, q, u) >= self._ahead(x, q, lqr) else lqr), HOLD_LIMITED
+        return clf.lqr_law(self.model, self.K_lqr, x, q), HOLD_LIMITED
 
     def _switch(self, x):
         """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0; False if none.

@@ -87,9 +87,9 @@ def test_infeasible_qp_falls_back_to_clipped_lqr(uav):
             seen += 1
             expected = np.clip(model.u_eq - K @ (x - model.equilibrium(out.q)), model.u_min, model.u_max)
             np.testing.assert_allclose(out.u, expected)
-        elif out.status == 'hold_limited':        # (18) met, the hold not: the tightened try or the LQR law
-            lqr = np.clip(model.u_eq - K @ (x - model.equilibrium(out.q)), model.u_min, model.u_max)
-            assert out.constraint_residual >= -1e-9 or np.allclose(out.u, lqr)
+        elif out.status == 'hold_limited':        # (18) can be met, the hold not: the LQR law as well
+            expected = np.clip(model.u_eq - K @ (x - model.equilibrium(out.q)), model.u_min, model.u_max)
+            np.testing.assert_allclose(out.u, expected)
             limited += 1
         else:
             assert out.status in ('ok', 'fallback_outside')

@@ -132,3 +132,27 @@ def test_the_planar_robot_flies_through_a_nav2_map_in_lcbf_sim(tmp_path, capsys)
     summary = json.loads((tmp_path / 'out' / 'summary.json').read_text())
     print(f"nav2 map: {summary['time_to_goal_s']} s, clearance {summary['min_clearance_m']} m")
     assert code == 0 and summary['reached_goal'] and not summary['collided'] and summary['min_clearance_m'] > 0
+
+
+def test_the_planar_robot_flies_a_room_it_only_knows_through_its_scanner(tmp_path):
+    """lcbf-sim --unknown: the Nav2 room of the test above, known only through a planar scanner (6 m)
+    voxelised into 0.5 m squares; the door is found and flown through without a collision."""
+    import json
+
+    from lcbf_core.cli import main
+    path = write_nav2_map(tmp_path)
+    code = main(['--config', 'config/planar_sim.yaml', '--map', str(path), '--start', '2', '3', '--goal', '8', '3',
+                 '--duration', '60', '--unknown', '--out', str(tmp_path / 'out')])
+    summary = json.loads((tmp_path / 'out' / 'summary.json').read_text())
+    print(f"unknown nav2 room: {summary['time_to_goal_s']} s, clearance {summary['min_clearance_m']} m, "
+          f"h_true_min {summary['h_true_min']}")
+    assert code == 0 and summary['reached_goal'] and not summary['collided'] and summary['min_clearance_m'] > 0
+
+
+def test_the_shipped_unknown_config_holds_the_truth_for_sim_plant():
+    from lcbf_core.factory import truth_from, world_from
+    from lcbf_core.params import load_config
+    config = load_config('config/uav3d_unknown.yaml')
+    assert config['map_server']['source'] == 'pointcloud' and config['sim_plant']['sensor'] == 'lidar'
+    truth = truth_from(config)
+    assert len(truth) == len(world_from(load_config('config/uav3d_sim.yaml')['map_server'])) > 100
