@@ -13,7 +13,6 @@ h_true_min is 5x closer to zero with the observer than off.
 import json
 import os
 import sys
-from multiprocessing import Pool
 
 import matplotlib
 
@@ -27,7 +26,7 @@ from lcbf_core.params import load_config  # noqa: E402
 from lcbf_core.world import CubeWorld  # noqa: E402
 
 from navigation import start_and_goal  # noqa: E402  (scripts/, beside this file)
-from reproduce import campaign_arguments  # noqa: E402
+from reproduce import campaign_arguments, fly_all  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # (config, map edge (m), cube counts: sparse, medium, dense); 2 m cubes as in Table I
@@ -145,13 +144,9 @@ def verdict(rows, runs):
 def main():
     args = campaign_arguments(__doc__)
     todo = jobs(args.seeds / 20.0)
-    runs = []
-    with Pool(args.jobs) as pool:
-        for i, r in enumerate(pool.imap_unordered(one_run, todo), 1):
-            runs.append(r)
-            print(f"[{i}/{len(todo)}] noise {r['noise']} delay {r['delay']} {r['estimator']} seed {r['seed']} "
-                  f"{r['dims']}D {r['nominal']}: goal={r['reached_goal']} collided={r['collided']} "
-                  f"h_true_min={r['h_true_min']}", flush=True)
+    runs = fly_all(one_run, todo, args.jobs, lambda r: f"noise {r['noise']} delay {r['delay']} {r['estimator']} "
+                   f"seed {r['seed']} {r['dims']}D {r['nominal']}: goal={r['reached_goal']} collided={r['collided']} "
+                   f"h_true_min={r['h_true_min']}")
     rows = band_rows(runs)
     ok, lines = verdict(rows, runs)
     text = '\n'.join([f'Produced by `make campaign` ({len(runs)} runs, longest flight {DURATION:.0f} s; random maps '

@@ -9,7 +9,6 @@ the goal and the demo flight's median time to goal is <= 0.6 x that of the bang-
 import json
 import os
 import sys
-from multiprocessing import Pool
 
 import numpy as np
 
@@ -18,7 +17,7 @@ from lcbf_core.factory import make_planner, world_from
 from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
 
-from reproduce import campaign_arguments  # scripts/, beside this file
+from reproduce import campaign_arguments, fly_all  # scripts/, beside this file
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NOISE = 0.005
@@ -77,12 +76,8 @@ def main():
     args = campaign_arguments(__doc__)
     jobs = [(m, c, 'path_following', seed) for m, c in MAPS for seed in range(args.seeds)]
     jobs += [(None, DEMO, nominal, seed) for nominal in ('path_following', 'bang_bang') for seed in range(args.seeds)]
-    results = []
-    with Pool(args.jobs) as pool:
-        for i, r in enumerate(pool.imap_unordered(one_run, jobs), 1):
-            results.append(r)
-            print(f'[{i}/{len(jobs)}] {r[0]} {r[1]} seed {r[2]}: goal={r[3]["reached_goal"]} '
-                  f'collided={r[3]["collided"]} time={r[3]["time_to_goal_s"]}', flush=True)
+    results = fly_all(one_run, jobs, args.jobs, lambda r: f'{r[0]} {r[1]} seed {r[2]}: goal={r[3]["reached_goal"]} '
+                      f'collided={r[3]["collided"]} time={r[3]["time_to_goal_s"]}')
     rows = rows_of(results)
     own = [r for r in results if r[1] == 'path_following' and not r[0].startswith('demo')]
     reached = np.mean([r[3]['reached_goal'] for r in own])

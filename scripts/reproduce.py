@@ -109,6 +109,17 @@ def figures(results, out):
         plot_h(os.path.join(out, 'fig5c_h.png'), *h_run[5], title='h of the active CBF, fig4_map_a seed 0')
 
 
+def fly_all(function, jobs, processes, describe):
+    """function over jobs on `processes` cores (this one and the other campaigns of scripts/), printing
+    [i/n] describe(result) as each ends; returns the results, in the order they ended."""
+    results = []
+    with Pool(processes) as pool:
+        for i, r in enumerate(pool.imap_unordered(function, jobs), 1):
+            results.append(r)
+            print(f'[{i}/{len(jobs)}] {describe(r)}', flush=True)
+    return results
+
+
 def campaign_arguments(doc):
     """--seeds, --out and --jobs of a seeded campaign (this one and scripts/navigation.py)."""
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
@@ -122,13 +133,8 @@ def main():
     args = campaign_arguments(__doc__)
     os.makedirs(args.out, exist_ok=True)
     jobs = [(*e, seed) for e in EXPERIMENTS for seed in range(args.seeds)]
-    results = []
-    with Pool(args.jobs) as pool:
-        for i, r in enumerate(pool.imap_unordered(one_run, jobs), 1):
-            results.append(r)
-            s = r[2]
-            print(f'[{i}/{len(jobs)}] {r[0]} seed {r[1]}: goal={s["reached_goal"]} collided={s["collided"]} '
-                  f'clearance={s["min_clearance_m"]:.3f}', flush=True)
+    results = fly_all(one_run, jobs, args.jobs, lambda r: f'{r[0]} seed {r[1]}: goal={r[2]["reached_goal"]} '
+                      f'collided={r[2]["collided"]} clearance={r[2]["min_clearance_m"]:.3f}')
     rows = table_rows(results)
     with open(os.path.join(args.out, 'results.json'), 'w') as fh:
         json.dump(rows, fh, indent=2)

@@ -8,7 +8,6 @@ flights' (same seeds).
 import json
 import os
 import sys
-from multiprocessing import Pool
 
 import numpy as np
 
@@ -17,7 +16,7 @@ from lcbf_core.factory import truth_from
 from lcbf_core.params import load_config
 
 from navigation import start_and_goal  # scripts/, beside this file
-from reproduce import campaign_arguments
+from reproduce import campaign_arguments, fly_all
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIGS = ('uav3d_unknown.yaml', 'planar_sim.yaml')
@@ -36,13 +35,9 @@ def main():
     args = campaign_arguments(__doc__)
     seeds = 10 if args.seeds == 20 else args.seeds            # --seeds' shared default is 20: here 10
     jobs = [(c, s, u) for c in CONFIGS for s in range(seeds) for u in (False, True)]
-    results = []
-    with Pool(args.jobs) as pool:
-        for i, r in enumerate(pool.imap_unordered(one_run, jobs), 1):
-            results.append(r)
-            s = r[3]
-            print(f"[{i}/{len(jobs)}] {r[0]} seed {r[1]} {'unknown' if r[2] else 'known'}: goal={s['reached_goal']} "
-                  f"collided={s['collided']} time={s['time_to_goal_s']} h_true_min={s['h_true_min']}", flush=True)
+    results = fly_all(one_run, jobs, args.jobs, lambda r: f"{r[0]} seed {r[1]} {'unknown' if r[2] else 'known'}: "
+                      f"goal={r[3]['reached_goal']} collided={r[3]['collided']} time={r[3]['time_to_goal_s']} "
+                      f"h_true_min={r[3]['h_true_min']}")
     rows, ok = [], True
     for config_name in CONFIGS:
         for unknown in (False, True):
