@@ -32,7 +32,8 @@ def main():
     t_cast = timed(lambda: cast_rays(world, origin, rays, 6.0), 50)
     dense = lidar_directions(1000, 40, 90.0)
     ranges = cast_rays(world, origin, dense, 30.0)
-    cloud = (origin + dense * ranges[:, None])[np.isfinite(ranges)][:20000]
+    hit = np.isfinite(ranges)
+    cloud = (origin + dense[hit] * ranges[hit, None])[:20000]
     hits_only = VoxelMap(BOUNDS, 0.25, clear_by_rays=False)
     clearing = VoxelMap(BOUNDS, 0.25)
     t_hits = timed(lambda: hits_only.integrate(origin, cloud), 30)
