@@ -166,33 +166,29 @@ class LyapunovCBFFilter:
         if not feasible:
             return self._fallback(x, FALLBACK_INFEASIBLE, switched)
         status = OK
-        if self.enforce_over_hold and not self._hold_met(x, q, h, h - h_robust, u):
+        if self.enforce_over_hold:
             u, status = self._hold(x, q, h, h - h_robust, u_nom, a, beta, u)
         return self._output(u, h, status, switched, float(a @ u + Lf + self.gamma * h))  # (18)'s own residual
 
-    def _ahead(self, x, q, u):
-        """h_j at the model's state one switch period ahead under the held u."""
-        return self.cache.at(self.active) - self.lattice.V_at(rk4_step(self.model, x, u, self.switch_period), q)
-
-    def _hold_met(self, x, q, h, margin, u):
-        """h_j - margin >= (1 - gamma dt) (h - margin) one switch period ahead: the integrated form of (18)
-        (docs/safety.md)."""
-        return self._ahead(x, q, u) - margin >= (1.0 - self.gamma * self.switch_period) * (h - margin)
-
     def _hold(self, x, q, h, margin, u_nom, a, beta, u):
-        """Tighten (18) until _hold_met.  Along the hold d h_j / d(a'u) is dt to first order, so a deficit e
-        asks for a'u larger by e / dt.  Returns (u, 'ok'); when no input in the box meets it, or
-        HOLD_ITERATIONS tries do not, (the CLF's LQR law toward q_j, clipped, 'hold_limited'): the fallback
-        of an infeasible (18), which makes V fall and so h rise (App. A)."""
+        """Keep h_j - margin >= (1 - gamma dt) (h - margin) at the model's state one switch period ahead under
+        the held u, the integrated form of (18) (docs/safety.md), by tightening (18): along the hold
+        d h_j / d(a'u) is dt to first order, so a deficit e asks for a'u larger by e / dt.  Returns (u, 'ok');
+        when no input in the box meets it, or HOLD_ITERATIONS tries do not, (the CLF's LQR law toward q_j,
+        clipped, 'hold_limited'): the fallback of an infeasible (18), which makes V fall and so h rise (App. A)."""
         dt = self.switch_period
+        D = self.cache.at(self.active) - margin
         target = (1.0 - self.gamma * dt) * (h - margin)
-        for _ in range(HOLD_ITERATIONS):
-            beta = max(beta, float(a @ u)) + (target - (self._ahead(x, q, u) - margin)) / dt
+        for tries in range(HOLD_ITERATIONS + 1):
+            deficit = target - (D - self.lattice.V_at(rk4_step(self.model, x, u, dt), q))
+            if deficit <= 0.0:
+                return u, OK
+            if tries == HOLD_ITERATIONS:
+                break
+            beta = max(beta, float(a @ u)) + deficit / dt
             u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)
             if not feasible:
                 break
-            if self._hold_met(x, q, h, margin, u):
-                return u, OK
         return clf.lqr_law(self.model, self.K_lqr, x, q), HOLD_LIMITED
 
     def _switch(self, x):

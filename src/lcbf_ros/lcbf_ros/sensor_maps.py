@@ -35,8 +35,18 @@ def seconds(stamp):
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
-class CloudMapper:
-    """source pointcloud: world() is the voxel map; take_change() tells whether it changed since asked."""
+class Mapper:
+    """What map_server asks of a source: world(), and take_change(): whether it changed since last asked."""
+
+    changed = False
+
+    def take_change(self):
+        changed, self.changed = self.changed, False
+        return changed
+
+
+class CloudMapper(Mapper):
+    """source pointcloud: world() is the voxel map."""
 
     def __init__(self, node, params, throttle):
         self.node, self.throttle = node, throttle
@@ -44,7 +54,6 @@ class CloudMapper:
         self.k = len(lo)
         self.voxels = VoxelMap((lo, hi), params['voxel_size'], params['hit_threshold'], params['clear_by_rays'])
         self.stamps, self.poses = collections.deque(maxlen=POSES_KEPT), collections.deque(maxlen=POSES_KEPT)
-        self.changed = False
         node.create_subscription(Odometry, 'odom', self.on_odom, NEWEST)
         node.create_subscription(PointCloud2, 'points', self.on_cloud, SENSOR)
 
@@ -83,22 +92,18 @@ class CloudMapper:
         origin = None if pose is None else from_enu(self.k, pose[0])[0]      # None: hits only, nothing cleared
         self.changed |= self.voxels.integrate(origin, from_enu(self.k, points))
 
-    def take_change(self):
-        changed, self.changed = self.changed, False
-        return changed
-
     def world(self):
         return self.voxels.world()
 
 
-class GridMapper:
+class GridMapper(Mapper):
     """source occupancy_grid: world() is the latest grid's cubes (None until one came)."""
 
     def __init__(self, node, params, throttle):
         self.throttle = throttle
         self.k = len(params['bounds_min'])
         self.threshold, self.height = params['occupied_threshold'], params['grid_height']
-        self._world, self.changed = None, False
+        self._world = None
         node.create_subscription(OccupancyGrid, 'map', self.on_grid, LATCHED)
 
     def on_grid(self, msg):
@@ -117,10 +122,6 @@ class GridMapper:
         lo, hi = (origin, top) if self.k == 2 else (np.append(origin, 0.0), np.append(top, self.height))
         self._world = CubeWorld(centers, sizes, bounds=(lo, hi), frame_id=msg.header.frame_id or 'map')
         self.changed = True
-
-    def take_change(self):
-        changed, self.changed = self.changed, False
-        return changed
 
     def world(self):
         return self._world
