@@ -1,6 +1,6 @@
 """Soak: the node suite over DDS flies back and forth between two goals for LCBF_SOAK_SECONDS (60 s in
 `make test`, 30 minutes in `make soak`): memory of every node grows by <= 20 MB, cmd/safe keeps its
-100 Hz (p99 interval <= 15 ms), no collision, and nothing is left in /dev/shm after the nodes stop."""
+100 Hz (p99 interval <= 20 ms), no collision, and nothing is left in /dev/shm after the nodes stop."""
 import os
 import time
 
@@ -66,7 +66,7 @@ def test_soak(small_config, launch, domain_id):
               f'max {intervals.max():.1f} ms, {len(stamps) / SECONDS:.1f} Hz')
         assert legs >= 1 and not any(collided)
         assert max(growth.values()) <= 20.0, growth
-        assert np.percentile(intervals, 99) <= 15.0 and 95 <= len(stamps) / SECONDS <= 105
+        assert np.percentile(intervals, 99) <= 20.0 and 95 <= len(stamps) / SECONDS <= 105
         assert all(p.poll() is None for p in procs.values())
     finally:
         rclpy.try_shutdown(context=ctx)

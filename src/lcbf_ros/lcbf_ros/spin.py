@@ -1,4 +1,6 @@
 """The main loop every node shares: start, spin until SIGINT or SIGTERM, shut down cleanly."""
+import faulthandler
+import os
 import signal
 import sys
 import threading
@@ -11,6 +13,9 @@ from rclpy.signals import SignalHandlerOptions
 from lcbf_core.maps import MapError
 from lcbf_core.params import ConfigError
 
+STOP_DEADLINE = 3.0        # s from the signal to the end of the loop (a callback is stuck past it)
+TEARDOWN_DEADLINE = 3.0    # s for destroying the node and the context once on_shutdown is done
+
 
 def _stop_on_signals():
     """SIGINT and SIGTERM set the returned event; a second one acts as if we had no handler.
@@ -21,9 +26,11 @@ def _stop_on_signals():
     only runs between bytecodes of the main thread, so it cannot race with rclpy at all.
     """
     stop = threading.Event()
+    stop.deadline = None        # the STOP_DEADLINE timer, from the first signal on
 
     def handler(signum, frame):
         stop.set()
+        stop.deadline = _exit_unless_done(STOP_DEADLINE, 'the spin loop did not end', 1)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
@@ -32,11 +39,29 @@ def _stop_on_signals():
     return stop
 
 
+def _exit_unless_done(seconds, what, code):
+    """A timer that, unless cancelled within `seconds`, prints every thread's stack and ends the process
+    with `code`: a node must end on a signal even when rclpy or the DDS below it hangs (a sim_plant was
+    once seen stuck for over 10 s after SIGTERM on a loaded CI machine)."""
+    def expire():
+        print(f'[ERROR] {what} in {seconds:.0f} s; exiting without it. Stacks:',
+              file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(file=sys.stderr, all_threads=True)
+        os._exit(code)
+    timer = threading.Timer(seconds, expire)
+    timer.daemon = True
+    timer.start()
+    return timer
+
+
 def spin_node(make_node, args=None, executor=None):
     """Initialise, build the node, spin until SIGINT or SIGTERM (exit 0); then the node's
     on_shutdown(), if it has one.  executor: a factory (default: single-threaded).
 
     A node given an invalid parameter or map refuses to start: the message names it, exit 1.
+    The loop must end within STOP_DEADLINE of the signal (else exit 1), and once on_shutdown is done, the
+    ROS teardown within TEARDOWN_DEADLINE (else exit 0: the node itself stopped cleanly); either overrun
+    prints the stacks.  on_shutdown itself is not bounded (the Tello bridge lands); a second signal is.
     """
     stop = _stop_on_signals()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -53,10 +78,14 @@ def spin_node(make_node, args=None, executor=None):
             # A bounded wait: the signal handler runs, and the flag is read, ten times a second.
             spinner.spin_once(timeout_sec=0.1)
     finally:
+        if stop.deadline is not None:
+            stop.deadline.cancel()
+        if node is not None and hasattr(node, 'on_shutdown'):
+            node.on_shutdown()
+        teardown = _exit_unless_done(TEARDOWN_DEADLINE, 'the ROS teardown did not finish', 0)
         if node is not None:
-            if hasattr(node, 'on_shutdown'):
-                node.on_shutdown()
             node.destroy_node()
         spinner.shutdown()
         rclpy.try_shutdown()
+        teardown.cancel()
     return 0

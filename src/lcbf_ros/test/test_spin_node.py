@@ -15,29 +15,36 @@ import sys, time
 import rclpy.node
 from lcbf_ros.spin import spin_node
 
-build_s, shutdown_s = float(sys.argv[1]), float(sys.argv[2])
+build_s, shutdown_s, callback_s, teardown_s = map(float, sys.argv[1:5])
 
 class Node(rclpy.node.Node):
     def __init__(self):
         print('building', flush=True)
         time.sleep(build_s)
         super().__init__('spin_node_probe')
+        if callback_s:
+            self.create_timer(0.2, lambda: time.sleep(callback_s))
         print('spinning', flush=True)
 
     def on_shutdown(self):
         print('on_shutdown', flush=True)
         time.sleep(shutdown_s)
 
+    def destroy_node(self):
+        time.sleep(teardown_s)
+        super().destroy_node()
+
 sys.exit(spin_node(Node))
 '''
 
 
 @contextlib.contextmanager
-def node_process(domain_id, build_s, shutdown_s):
-    """The probe node in a subprocess: it sleeps build_s in its constructor, shutdown_s in on_shutdown."""
+def node_process(domain_id, build_s, shutdown_s, callback_s=0.0, teardown_s=0.0):
+    """The probe node in a subprocess (stdout and stderr as lines): it sleeps build_s in its constructor,
+    shutdown_s in on_shutdown, callback_s in a 5 Hz timer's callback, teardown_s in destroy_node."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), ROS_DOMAIN_ID=str(domain_id))
-    proc = subprocess.Popen([sys.executable, '-c', NODE, str(build_s), str(shutdown_s)], env=env,
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen([sys.executable, '-c', NODE, *map(str, (build_s, shutdown_s, callback_s, teardown_s))],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     proc.lines = queue.Queue()       # read on a thread, so that waiting for a line can time out
 
     def read():
@@ -88,3 +95,35 @@ def test_a_second_signal_forces_the_exit_of_a_stuck_shutdown(domain_id):
         wait_for_line(proc, 'on_shutdown', timeout=2.0)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(5) != 0
+
+
+def wait_for_prefix(proc, prefix, timeout):
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        try:
+            if (line := proc.lines.get(timeout=left)).startswith(prefix):
+                return line
+        except queue.Empty:
+            break
+    raise AssertionError(f'no line starting {prefix!r} within {timeout} s')
+
+
+def test_a_hung_teardown_ends_the_process_after_its_deadline(domain_id):
+    """As DDS once hung a sim_plant after SIGTERM: the node stopped, its teardown never returned."""
+    with node_process(domain_id, 0.0, 0.0, teardown_s=60.0) as proc:
+        wait_for_line(proc, 'spinning')
+        proc.send_signal(signal.SIGTERM)
+        wait_for_line(proc, 'on_shutdown', timeout=2.0)
+        t0 = time.monotonic()
+        assert 'the ROS teardown did not finish' in wait_for_prefix(proc, '[ERROR]', timeout=6.0)
+        assert proc.wait(5) == 0            # on_shutdown ran: the node itself stopped cleanly
+        assert 2.5 <= time.monotonic() - t0 <= 6.0
+
+
+def test_a_callback_stuck_past_the_signal_ends_the_process_with_an_error(domain_id):
+    with node_process(domain_id, 0.0, 0.0, callback_s=60.0) as proc:
+        wait_for_line(proc, 'spinning')
+        time.sleep(0.5)                     # inside the stuck callback
+        proc.send_signal(signal.SIGTERM)
+        assert 'the spin loop did not end' in wait_for_prefix(proc, '[ERROR]', timeout=6.0)
+        assert proc.wait(5) == 1
