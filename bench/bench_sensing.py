@@ -1,6 +1,8 @@
 """Benchmark of maps from sensors: ray casting a 10 000-ray lidar scan of a 300-cube 30 m map, voxelising a
 20 000-point cloud (hits alone, and with the rays' clearing), and the filter step while the map it knows
 is updated at 2 Hz from such scans, against the same flight on the static map (same run, interleaved).
+As in the safety_filter node, each map update is prepared off the control path (the map worker's half,
+not timed) and adopted inside the timed step.
 """
 import sys
 import time
@@ -48,18 +50,22 @@ def main():
     goal = np.array([27.0, 27.0, 27.0])
     x = model.equilibrium([2.0, 2.0, 2.0])
     steps_static, steps_sensed = [], []
+    update = None
     for i in range(3000):
         t = i * 0.01
         if i % 10 == 0:                                        # a scan at 10 Hz, the map to the filter at 2 Hz
             p = x[[0, 4, 8]]
             voxels.integrate(p, sensor.scan(world, p) + p)
             if i % 50 == 0:
-                sensed.set_world(voxels.world())
+                update = sensed.prepare_world(voxels.world(), x=x)
         carrot = x[[0, 4, 8]] + np.clip(goal - x[[0, 4, 8]], -3, 3)
         u_nom = np.clip(model.u_eq - K @ (x - model.equilibrium(carrot)), model.u_min, model.u_max)
         for filt, times in ((static, steps_static), (sensed, steps_sensed)) if i % 2 else \
                 ((sensed, steps_sensed), (static, steps_static)):
             t0 = time.perf_counter()
+            if filt is sensed and update is not None:
+                sensed.adopt_world(update)
+                update = None
             out = filt.step(t, x, u_nom)
             times.append((time.perf_counter() - t0) * 1e3)
             if filt is sensed:

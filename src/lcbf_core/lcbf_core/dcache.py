@@ -5,21 +5,36 @@ D depends on the map only, so it is computed once per lattice point, lazily,
 and kept in chunks of CHUNK^k points keyed by chunk index.  Only cubes whose
 inflated box is within `reach` of q can give m < b, and the world's spatial
 index finds those, so the cost per point does not grow with the map.  A map
-change clears only the points within reach of the changed cubes.
+change touches only the points within reach of the changed cubes, in two halves: prepare() works out
+the new D of the points already known there (off the control path, on a map worker), and adopt()
+swaps those chunks in, which costs microseconds on the control path.
 """
 import itertools
 from collections import OrderedDict
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .margin import BoxMargin, wall_margin
-from .world import cube_gaps
 
 CHUNK = 16
 # A map change of more cubes than this clears the whole cache instead of cube by cube: the points
-# near the robot are recomputed at the next step (milliseconds), where clearing 100 000 cubes one
-# by one took seconds.
-CLEAR_ALL_ABOVE = 256
+# near the robot are recomputed at the next step (milliseconds), where preparing 100 000 cubes one
+# by one took seconds.  A voxel map from a sensor changes hundreds at a time.
+CLEAR_ALL_ABOVE = 4096
+BATCH = 512             # points per compute() call in prepare(): (points x near cubes) arrays stay small
+
+
+@dataclass
+class Update:
+    """A map change worked out by DCache.prepare() for DCache.adopt(): the world, the one it replaces
+    and, per chunk near a changed cube, (the new chunk, or None if there was none to prepare from;
+    the points that changed, a boolean mask)."""
+    world: object
+    base: object
+    changed: int
+    clear_all: bool = False
+    chunks: dict = field(default_factory=dict)
 
 
 class DCache:
@@ -31,27 +46,41 @@ class DCache:
         self.margin = BoxMargin(M)
         self.b, self.eps, self.dq, self.robot_radius = float(b), float(eps), float(dq), float(robot_radius)
         self.k = M.shape[0]
-        # m(dq) >= 0.5 lambda_min(M) |gap|^2, so cubes farther than reach have m >= b.
-        self.reach = float(np.sqrt(2.0 * self.b / np.linalg.eigvalsh(M)[0]))
+        # m(dq) >= 0.5 lam |gap|^2 for the exact margin (lam = lambda_min(M)) and for the closed form of a
+        # diagonal M (lam = its scaled least diagonal entry): cubes farther than reach have m >= b.
+        self.lam = float(np.linalg.eigvalsh(M)[0])
+        if self.margin.is_diagonal:
+            self.lam = min(self.lam, (1.0 - self.k * self.margin.coupling) * float(np.diag(M).min()))
+        self.reach = float(np.sqrt(2.0 * self.b / self.lam))
         self.max_chunks = max_chunks
         self._chunks = OrderedDict()
         self.points_computed = 0
 
-    def compute(self, q):
-        """D (K,) at lattice positions q (K, k) from the world, uncached: eq. (11)."""
+    def compute(self, q, world=None):
+        """D (K,) at lattice positions q (K, k) from the world (default: the one in use), uncached: eq. (11).
+
+        Each point's nearest centre gives a cube, whose point nearest q bounds m above by U = 0.5 z'Mz
+        (capped at b).  A cube with m < U has 0.5 lam |gap|^2 < U, so its centre is within
+        sqrt(2 U / lam) + sqrt(k) half_max of q: only those cubes are evaluated, exactly."""
+        world = self.world if world is None else world
         D = np.full(len(q), self.b)
-        near = self.world.query_box(q.min(axis=0), q.max(axis=0), margin=self.robot_radius + self.reach)
-        if len(near):
-            centers, half = self.world.centers[near], self.world.sizes[near] / 2 + self.robot_radius
-            delta = centers[None, :, :] - q[:, None, :]                        # (K, J, k)
-            gap = cube_gaps(delta, half[None, :, None])
-            close = np.einsum('kjd,kjd->kj', gap, gap) <= self.reach ** 2     # others give m >= b
-            rows, cols = np.nonzero(close)
-            if len(rows):
-                m = self.margin(delta[rows, cols], half[cols])
-                np.minimum.at(D, rows, m)
-        if self.world.walls:
-            D = np.minimum(D, wall_margin(q, *self.world.bounds, self.M, self.robot_radius))
+        tree = world.centre_tree
+        if tree is not None:
+            half = world.sizes / 2 + self.robot_radius
+            _, nn = tree.query(q)
+            delta = world.centers[nn] - q
+            h = half[nn, None]
+            nearest = np.minimum(np.maximum(0.0, delta - h), delta + h)
+            upper = np.minimum(0.5 * np.einsum('kd,de,ke->k', nearest, self.M, nearest), self.b)
+            radius = np.sqrt(2.0 * upper / self.lam) + np.sqrt(self.k) * half.max() + 1e-9
+            near = tree.query_ball_point(q, radius)
+            counts = np.fromiter(map(len, near), int, len(q))
+            if counts.sum():
+                rows = np.repeat(np.arange(len(q)), counts)
+                cols = np.fromiter(itertools.chain.from_iterable(near), int, counts.sum())
+                np.minimum.at(D, rows, self.margin(world.centers[cols] - q[rows], half[cols]))
+        if world.walls:
+            D = np.minimum(D, wall_margin(q, *world.bounds, self.M, self.robot_radius))
         self.points_computed += len(q)
         return np.minimum(D, self.b) - self.eps
 
@@ -105,30 +134,84 @@ class DCache:
             chunk[local] = self.compute(np.array([index], float) * self.dq)[0]
         return float(chunk[local])
 
-    def invalidate(self, centers, sizes):
-        """Forget D near cubes (centers (N, k), sizes (N,)) that were added or removed."""
-        for c, s in zip(np.atleast_2d(centers), np.atleast_1d(sizes)):
+    def _affected(self, changed):
+        """{chunk key: boolean mask of its points} within reach of the cubes (centre..., size) `changed`."""
+        masks = {}
+        for cube in changed:
+            c, s = np.asarray(cube[:self.k], float), float(cube[self.k])
             extent = s / 2 + self.robot_radius + self.reach
             lo = np.floor((c - extent) / self.dq).astype(int)
             hi = np.ceil((c + extent) / self.dq).astype(int)
             for key, in_chunk, _ in self._pieces(lo, hi):
-                if key in self._chunks:
-                    self._chunks[key][in_chunk] = np.nan
+                mask = masks.get(key)
+                if mask is None:
+                    mask = masks[key] = np.zeros((CHUNK,) * self.k, bool)
+                mask[in_chunk] = True
+        return masks
+
+    def prepare(self, world, changed=None, pause=None, around=None):
+        """The Update to `world`: from `world`, the new D of every point known near a changed cube and of
+        every point of the lattice box around = (lo, hi), if given (where the robot will look next).
+
+        It reads the chunks but writes none, so it may run on a thread of its own while the control
+        loop goes on with the world in use.  changed: changed_cubes(self.world, world), if known;
+        pause(): called between chunks, to let the control loop have the interpreter."""
+        base = self.world
+        changed = changed_cubes(base, world) if changed is None else changed
+        walls_moved = (base.walls or world.walls) and (base.walls != world.walls or any(
+            not np.array_equal(a, b) for a, b in zip(base.bounds, world.bounds)))
+        update = Update(world, base, len(changed))
+        update.clear_all = len(changed) > CLEAR_ALL_ABOVE or walls_moved
+        masks = {} if update.clear_all else self._affected(changed)
+        ahead = {} if around is None else {key: in_chunk for key, in_chunk, _ in self._pieces(*around)}
+        for key in masks.keys() | ahead.keys():
+            source = None if update.clear_all else self._chunks.get(key)
+            mask = masks.get(key)
+            if source is None and key not in ahead:
+                update.chunks[key] = (None, mask)
+                continue
+            fresh = np.full((CHUNK,) * self.k, np.nan) if source is None else source.copy()
+            want = np.zeros(fresh.shape, bool)
+            if mask is not None:
+                want = mask & ~np.isnan(fresh)
+                fresh[mask] = np.nan
+            if key in ahead:
+                want[ahead[key]] = True
+            want &= np.isnan(fresh)
+            todo, corner = np.argwhere(want), np.array(key) * CHUNK
+            for start in range(0, len(todo), BATCH):
+                idx = todo[start:start + BATCH]
+                fresh[tuple(idx.T)] = self.compute((idx + corner) * self.dq, world)
+            update.chunks[key] = (fresh, mask)
+            if pause is not None:
+                pause()
+        return update
+
+    def adopt(self, update):
+        """Switch to update.world; returns how many cubes differ.  A prepared chunk replaces the one in
+        use whole (outside the mask D does not depend on the change; what the control loop computed
+        there since is only lost work); a chunk created since prepare() has the changed points
+        forgotten.  An update prepared against another world than the one in use is prepared again."""
+        if update.base is not self.world:
+            update = self.prepare(update.world)
+        self.world = update.world
+        if update.clear_all:
+            self._chunks.clear()
+        for key, (fresh, mask) in update.chunks.items():
+            if fresh is not None:
+                self._chunks[key] = fresh
+                self._chunks.move_to_end(key)
+            elif key in self._chunks:
+                self._chunks[key][mask] = np.nan
+        while len(self._chunks) > self.max_chunks:
+            self._chunks.popitem(last=False)
+        return update.changed
 
     def set_world(self, world, changed=None):
-        """Switch to `world`, invalidating only around the cubes that differ; returns how many differ.
+        """Switch to `world` at once (prepare, then adopt); returns how many cubes differ.
 
         changed: changed_cubes(self.world, world), when it was worked out elsewhere (off the control path)."""
-        changed = changed_cubes(self.world, world) if changed is None else changed
-        walls_moved = (self.world.walls or world.walls) and (self.world.walls != world.walls or any(
-            not np.array_equal(a, b) for a, b in zip(self.world.bounds, world.bounds)))
-        self.world = world
-        if len(changed) > CLEAR_ALL_ABOVE or walls_moved:
-            self._chunks.clear()
-        elif changed:
-            arr = np.array(changed)
-            self.invalidate(arr[:, :self.k], arr[:, self.k])
-        return len(changed)
+        return self.adopt(self.prepare(world, changed))
 
 
 def changed_cubes(old, new, piece=None, pause=None):

@@ -21,6 +21,7 @@ from .qp import make_solver
 from .sim import rk4_step
 
 HOLD_ITERATIONS = 4          # re-solves of (18) with a tightened constraint per step; then infeasible
+PREFETCH = 1.0               # m around the state whose D(q) a map update computes off the control path
 
 OK = 'ok'
 HOLD_LIMITED = 'hold_limited'
@@ -114,9 +115,22 @@ class LyapunovCBFFilter:
         """Apply a new map online; D(q) is recomputed only near cubes that changed. Returns that count.
 
         changed: dcache.changed_cubes(self.world, world), if it was worked out elsewhere."""
+        return self.adopt_world(self.prepare_world(world, changed))
+
+    def prepare_world(self, world, changed=None, pause=None, x=None):
+        """The first half of set_world, which may run on another thread: the new D near the changed
+        cubes and, given the state x, on the lattice the switch will look at within PREFETCH of it
+        (dcache.DCache.prepare).  adopt_world() applies it."""
         if world.k != self.model.k:
             raise ValueError(f'world must be {self.model.k}-dimensional, got {world.k}')
-        return self.cache.set_world(world, changed)
+        box = None if x is None else self.lattice.box(np.asarray(x, float))
+        widen = int(np.ceil(PREFETCH / self.dq))
+        around = None if box is None else (box.lo - widen, box.hi + widen)
+        return self.cache.prepare(world, changed, pause, around)
+
+    def adopt_world(self, update):
+        """Apply what prepare_world() worked out (microseconds); returns how many cubes changed."""
+        return self.cache.adopt(update)
 
     def reset(self):
         """Forget the active CBF and the inputs sent (e.g. after the robot was moved); the next step switches."""

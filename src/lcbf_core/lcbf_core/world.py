@@ -1,7 +1,9 @@
 """Axis-aligned cube obstacles with a uniform-grid spatial index, and the YAML map format."""
+import functools
 import itertools
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 
 def cube_gaps(delta, half):
@@ -58,6 +60,13 @@ class CubeWorld:
 
     def __len__(self):
         return len(self.sizes)
+
+    @functools.cached_property
+    def centre_tree(self):
+        """A k-d tree of the centres (None without cubes), built on first use: D(q) asks it which cubes
+        lie within a radius of each point, where a box query over a batch of points returns every cube
+        near any of them (hundreds in a voxel map)."""
+        return cKDTree(self.centers) if len(self.sizes) else None
 
     def with_walls(self, walls=True):
         """This world with its bounds as walls (or not); the same cubes and index."""

@@ -1,4 +1,6 @@
 """The q lattice (12)/App. B and the D(q) cache (11) against brute-force enumeration."""
+import itertools
+
 import numpy as np
 import pytest
 
@@ -83,6 +85,23 @@ def test_cache_equals_uncached_computation(uav, random_world):
     assert cache.points_computed == before     # served from the cache
 
 
+@pytest.mark.parametrize('coupled', [True, False])
+def test_pruned_compute_equals_the_min_over_every_cube_of_a_voxel_map(coupled):
+    """compute() skips cubes whose lower bound 0.5 lam |gap|^2 exceeds another cube's upper bound; on a
+    dense voxel shell (where that prunes most) it must equal the plain min over all cubes, eq. (11)."""
+    M = np.array([[2.0, 0.9, 0.3], [0.9, 1.5, -0.4], [0.3, -0.4, 1.0]]) if coupled else np.diag([2.0, 1.5, 1.0])
+    rng = np.random.default_rng(3)
+    axes = np.arange(-1.0, 1.01, 0.25)
+    shell = np.array([p for p in itertools.product(axes, axes, axes) if np.abs(p).max() > 0.8])
+    centers = np.vstack([shell + [2.0, 0.0, 0.0], shell + [-1.0, 2.5, 0.5]])
+    world = CubeWorld(centers, np.full(len(centers), 0.25))
+    cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
+    q = np.round(rng.uniform(-3, 4, (300, 3)) / 0.2) * 0.2
+    margin = BoxMargin(M)
+    expected = np.array([min(1.5, margin(centers - p, 0.125 + 0.2).min()) - 1e-3 for p in q])
+    np.testing.assert_allclose(cache.compute(q), expected, atol=1e-12)
+
+
 def test_map_change_recomputes_only_near_the_change(uav, random_world):
     model, P = uav
     M = clf.schur_complement(P, model.T)
@@ -93,13 +112,38 @@ def test_map_change_recomputes_only_near_the_change(uav, random_world):
     cache.lookup(lo, hi)
     new_cube = np.array([[3.0, -2.0, 0.5]])
     bigger = CubeWorld(np.vstack([world.centers[1:], new_cube]), np.r_[world.sizes[1:], 1.0])
-    assert cache.set_world(bigger) == 2
     before = cache.points_computed
-    D = cache.lookup(lo, hi)
+    assert cache.set_world(bigger) == 2
     recomputed = cache.points_computed - before
-    assert 0 < recomputed < 0.2 * n_points
+    assert 0 < recomputed < 0.2 * n_points          # by prepare(), for the points known near the change
+    D = cache.lookup(lo, hi)
+    assert cache.points_computed == before + recomputed      # nothing left to the control path
     fresh = DCache(bigger, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi)
     np.testing.assert_allclose(D, fresh, atol=1e-12)
+
+
+def test_an_update_prepared_while_the_cache_is_used_adopts_correctly(uav, random_world):
+    """prepare() on one world while lookups go on (as the map worker and the control loop do): chunks
+    filled, evicted and created in between still end up with the new world's D."""
+    model, P = uav
+    M = clf.schur_complement(P, model.T)
+    world = random_world(4, n=80)
+    cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2, max_chunks=40)
+    cache.lookup(np.array([-20, -20, -5]), np.array([10, 10, 5]))
+    moved = CubeWorld(np.vstack([world.centers[2:], [[1.0, 1.0, 0.0], [-2.0, 3.0, 0.5]]]),
+                      np.r_[world.sizes[2:], 1.0, 2.0])
+    update = cache.prepare(moved)
+    assert cache.world is world                                   # prepare() alone changes nothing
+    lo, hi = np.array([-40, -30, -10]), np.array([20, 30, 10])
+    cache.lookup(lo, hi)                                          # fills, evicts and creates chunks
+    assert cache.adopt(update) == 4 and cache.world is moved
+    np.testing.assert_allclose(cache.lookup(lo, hi), DCache(moved, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi),
+                               atol=1e-12)
+    stale = cache.prepare(world)                                  # against `moved`...
+    cache.set_world(CubeWorld(world.centers[:5], world.sizes[:5]))
+    cache.adopt(stale)                                            # ...adopted after another: prepared again
+    np.testing.assert_allclose(cache.lookup(lo, hi), DCache(world, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi),
+                               atol=1e-12)
 
 
 def test_spatial_index_matches_brute_force(random_world):

@@ -67,21 +67,32 @@ class SafetyFilterNode(Node):
         self.throttle = diagnostics.Throttle(self)
         self.create_subscription(Odometry, 'odom', self.on_odom, NEWEST)
         commands.subscribe(self, self.model, 'nominal', self.on_nominal, stamped, lambda: self.yaw)
-        self.maps = MapWorker(self.model.k, self.throttle)
+        self.maps = MapWorker(self.model.k, self.throttle, self.prepare_map)
         self.create_subscription(MarkerArray, 'map/obstacles', self.maps.submit, LATCHED, raw=True)
         self.period = self.params['switch_period']
         self.create_timer(self.period, self.on_timer)
 
-    def use_map(self, world, changed=None):
-        """Swap in a world the map worker read (changed: its diff against the world in use, if known)."""
+    def prepare_map(self, world, changed, pause):
+        """On the map worker's thread: D(q) of the new map near its changes and around the robot."""
+        filt = self.filter
+        if filt is None:
+            return None
+        return filt.prepare_world(walled(world, self.params), changed, pause, x=self.x)
+
+    def use_map(self, world, changed=None, prepared=None):
+        """Swap in a world the map worker read (changed: its diff against the world in use, if known;
+        prepared: the filter's update for it, if the worker made one)."""
         world = walled(world, self.params)
         if self.filter is None:
             self.filter = make_filter({'safety_filter': self.params}, world, self.clf)
             self.level_set_axes = np.diag(np.linalg.inv(self.filter.M))      # for the level-set marker
             self.get_logger().info(f'map received: {len(world)} cubes')
+            return
+        if prepared is not None:
+            changed = self.filter.adopt_world(prepared)
         else:
             changed = self.filter.set_world(world, changed)
-            self.get_logger().info(f'map updated online: {changed} cubes changed, {len(world)} in all')
+        self.get_logger().info(f'map updated online: {changed} cubes changed, {len(world)} in all')
 
     def validate_parameter(self, name, value):
         if name == 'gamma':
