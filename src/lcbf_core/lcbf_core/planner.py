@@ -194,12 +194,18 @@ def astar_diagonal(grid, start, goal, weight=1.0):
     return None
 
 
-def segment_free(grid, a, b):
-    """True when every point of the segment a-b (m), sampled at a quarter cell, lies in a free cell."""
+def segment_free(grid, a, b, leaving=False):
+    """True when every point of the segment a-b (m), sampled at a quarter cell, lies in a free cell.
+
+    leaving: the blocked cells at a's end do not count (a robot already there, within the clearance of a
+    cube a sensor has just shown, moves out along the segment); once a free cell is reached, it must stay free."""
     steps = max(1, int(math.ceil(4 * np.linalg.norm(b - a) / grid.cell)))
     points = a + np.linspace(0.0, 1.0, steps + 1)[:, None] * (b - a)
     cells = np.clip(np.floor((points - grid.origin) / grid.cell).astype(int), 0, np.array(grid.shape) - 1)
-    return not grid.blocked[tuple(cells.T)].any()
+    blocked = grid.blocked[tuple(cells.T)]
+    if leaving:
+        blocked = blocked[np.argmin(blocked):] if not blocked.all() else blocked[:0]
+    return not blocked.any()
 
 
 def shortcut(grid, points):
@@ -465,7 +471,7 @@ class NominalPlanner:
         for lead in self.CARROT_STEPS[1:]:
             point = self.path.at(s + lead)
             y = x - self.model.equilibrium(point)
-            if 0.5 * y @ self.P @ y > self.carrot_level or not segment_free(self.grid, here, point):
+            if 0.5 * y @ self.P @ y > self.carrot_level or not segment_free(self.grid, here, point, leaving=True):
                 break
             carrot = point
             if s + lead >= self.path.length:
