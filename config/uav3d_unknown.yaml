@@ -44,7 +44,7 @@ sim_plant:
     sensor: lidar
     sensor_range: 6.0
     sensor_rate: 10.0
-    sensor_fov: 90.0                 # +-45 degrees: the flight climbs at 35 degrees; 30 missed cubes above
+    sensor_fov: 180.0                # the whole sphere: with +-45 degrees a vertical climb met a cube above it unseen
 lcbf_sim:
   ros__parameters:
     goal: [27.0, 27.0, 27.0]
