@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 # What a user's shell has after `source install/setup.bash`: the installed packages, not the sources.
 INSTALLED := env -u PYTHONPATH bash -c '. install/setup.bash && exec "$$0" "$$@"'
 
-.PHONY: setup build test bench demo demo-tello demo-unknown sim reproduce navigation campaign unknown soak clean
+.PHONY: setup build test bench demo demo-tello demo-unknown sim reproduce navigation campaign unknown moving soak clean
 
 setup: $(STAMP)
 
@@ -46,6 +46,9 @@ campaign: setup
 
 unknown: setup
 	$(PY) scripts/unknown.py
+
+moving: setup
+	$(PY) scripts/moving.py
 
 demo: build
 	$(INSTALLED) $(PY) -m lcbf_ros.demo --out out/demo

@@ -6,9 +6,11 @@ import sys
 
 import numpy as np
 
-from .factory import make_baseline, make_filter, make_planner, make_sensed_map, model_from, truth_from, walled
+from .factory import (make_baseline, make_filter, make_moving, make_planner, make_sensed_map, model_from,
+                      truth_from, walled)
 from .maps import MapError, check_free, load_map
-from .params import ConfigError, load_config
+from .moving import MovingTruth
+from .params import ConfigError, load_config, section_values
 from .report import write_run
 from .sim import run_scenario
 
@@ -43,6 +45,11 @@ def parser():
     p.add_argument('--unknown', action='store_true',
                    help="start with an empty map and build it from the simulated sensor (sim_plant's sensor_*; "
                         "map_server's voxel_size, hit_threshold, clear_by_rays, publish_period)")
+    p.add_argument('--moving', type=int, metavar='N', help="random moving cubes (map_server's moving_count)")
+    p.add_argument('--moving-speed', type=float, metavar='S', help="their speed (m/s; map_server's moving_speed)")
+    p.add_argument('--moving-size', type=float, metavar='D', help="their edge (m; map_server's moving_size)")
+    p.add_argument('--frozen', action='store_true',
+                   help='the static filter: the moving cubes as static ones where they are at each update')
     p.add_argument('--out', required=True, help='output directory')
     return p
 
@@ -54,9 +61,10 @@ def make_safety(method, config, world):
 
 
 def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noise=None, delay=None,
-             progress=None, unknown=False):
+             progress=None, unknown=False, frozen=False):
     """One scenario from a loaded config: returns (model, ScenarioResult).  unknown: the filter and the planner
-    know only what the simulated sensor has shown them of `world`."""
+    know only what the simulated sensor has shown them of `world`.  The map_server section's moving_* add
+    moving cubes, told every moving_period as velocities (frozen: as static cubes where they are)."""
     sim, scen = config['sim_plant'], config['lcbf_sim']
     duration = scen['duration'] if duration is None else duration
     noise = sim['noise'] if noise is None else noise
@@ -65,7 +73,11 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
         raise ConfigError('--duration must be positive, --noise and --delay non-negative')
     if unknown and method != 'lcbf':
         raise ConfigError('--unknown flies the lcbf filter only: the baselines take no map updates')
+    if config['map_server']['moving_count'] and method != 'lcbf':
+        raise ConfigError('--moving flies the lcbf filter only: the baselines take no map updates')
     world = walled(world, config['safety_filter'])          # the collision check counts them too
+    cubes = make_moving(config, world.bounds, start, seed)
+    moving = None if cubes is None else MovingTruth(cubes, config['map_server']['moving_period'], frozen)
     sensed = make_sensed_map(config, world, seed) if unknown else None
     known = sensed.empty() if unknown else world
     safety = make_safety(method, config, known)
@@ -83,7 +95,7 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
                           control_period=config['safety_filter']['switch_period'],
                           dt=sim['integration_step'], robot_radius=sim['robot_radius'],
                           goal_tolerance=config['planner']['goal_tolerance'], noise=noise, delay=delay,
-                          seed=seed, method=method, progress=progress, sensed=sensed)
+                          seed=seed, method=method, progress=progress, sensed=sensed, moving=moving)
     return planner.model, result
 
 
@@ -106,9 +118,12 @@ def run(args):
     seed = config['lcbf_sim']['seed'] if args.seed is None else args.seed
     if args.nominal:
         config['planner']['nominal'] = args.nominal
+    given = {name: value for name, value in (('moving_count', args.moving), ('moving_speed', args.moving_speed),
+                                              ('moving_size', args.moving_size)) if value is not None}
+    config['map_server'] = section_values('map_server', dict(config['map_server'], **given), 'lcbf-sim')
     progress = print_progress if sys.stderr.isatty() else None
     model, result = simulate(config, world, start, goal, seed, args.method, args.duration, args.noise,
-                             args.delay, progress, args.unknown)
+                             args.delay, progress, args.unknown, args.frozen)
     if progress:
         print(file=sys.stderr)
     return write_run(args.out, model, world, result, start, goal, title=f'{args.method}, seed {seed}')

@@ -4,7 +4,7 @@ import numpy as np
 from . import clf, models
 from .baselines import ApfECBF, DistanceECBF
 from .filter import LyapunovCBFFilter
-from .maps import MapError, load_map, random_cubes
+from .maps import MapError, load_map, random_cubes, random_moving
 from .planner import NominalPlanner
 from .sensing import SensedMap, VoxelMap, make_sensor
 from .world import CubeWorld
@@ -62,7 +62,8 @@ def make_filter(config, world, clf_of_model=None):
                              gamma=f['gamma'], eps=f['eps'], switch_period=f['switch_period'],
                              dt_min=f['dt_min'], qp_solver=f['qp_solver'], R=R,
                              enforce_over_hold=f['enforce_over_hold'], compensate_delay=f['compensate_delay'],
-                             measurement_weight=f['measurement_weight'], noise_margin=f['noise_margin'])
+                             measurement_weight=f['measurement_weight'], noise_margin=f['noise_margin'],
+                             moving_horizon=f['moving_horizon'])
 
 
 def make_planner(config, world, seed=None):
@@ -96,3 +97,16 @@ def make_sensed_map(config, truth, seed=0):
                          sim['sensor_noise'], sim['sensor_fov'])
     voxels = VoxelMap(truth.bounds, server['voxel_size'], server['hit_threshold'], server['clear_by_rays'])
     return SensedMap(truth, sensor, voxels, 1.0 / sim['sensor_rate'], server['publish_period'], seed)
+
+
+MOVING_CLEAR = 2.0      # m: no random moving cube starts closer than this to the robot
+
+
+def make_moving(config, bounds, start, seed):
+    """The map_server section's random moving cubes (moving_count of moving_size at moving_speed) inside
+    bounds, none within MOVING_CLEAR of the start; None when moving_count is 0."""
+    server = config['map_server']
+    if not server['moving_count']:
+        return None
+    return random_moving(server['moving_count'], server['moving_speed'], server['moving_size'], bounds, seed,
+                         clear=[start], clear_radius=MOVING_CLEAR)

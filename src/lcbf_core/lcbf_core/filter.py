@@ -17,6 +17,7 @@ from .checks import positive
 from .dcache import DCache
 from .estimator import StateEstimator
 from .lattice import Lattice
+from .moving import MovingMargin
 from .qp import make_solver
 from .sim import rk4_step
 
@@ -62,12 +63,13 @@ class LyapunovCBFFilter:
     condition h_j(x(t + dt)) >= (1 - gamma dt) h_j(x(t)) on the model's prediction over one switch
     period dt; compensate_delay, measurement_weight: the StateEstimator's; noise_margin kappa: the
     condition is enforced on h_j - kappa sigma_h, sigma_h the std. dev. of h_j's error from the state
-    estimate's (docs/safety.md).
+    estimate's (docs/safety.md).  moving_horizon: moving cubes (set_moving) are inflated by how far
+    they go in this time (docs/moving.md).
     """
 
     def __init__(self, model, P, world, b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3,
                  switch_period=0.01, dt_min=1e-3, qp_solver='closed_form', R=None, enforce_over_hold=True,
-                 compensate_delay=True, measurement_weight=1.0, noise_margin=0.0):
+                 compensate_delay=True, measurement_weight=1.0, noise_margin=0.0, moving_horizon=0.6):
         self.model = model
         self.b = positive('b', b)
         self.dq = positive('dq', dq)
@@ -102,6 +104,10 @@ class LyapunovCBFFilter:
         self.K_lqr = clf.lqr_gain(model, self.P, R)
         self.lattice = Lattice(self.P, self.T, self.b, self.dq)
         self.cache = DCache(world, self.M, self.b, self.eps, self.dq, float(robot_radius))
+        if not (isinstance(moving_horizon, (int, float)) and math.isfinite(moving_horizon) and moving_horizon >= 0):
+            raise ValueError(f'moving_horizon must be a non-negative finite number, got {moving_horizon!r}')
+        self.moving = None
+        self.moving_margin = MovingMargin(self.M, self.b, self.eps, float(robot_radius), moving_horizon)
         self._solve = make_solver(qp_solver, model.m)
         self.active = None          # lattice index (k,) of q_j
         self.last_switch = None
@@ -132,16 +138,31 @@ class LyapunovCBFFilter:
         """Apply what prepare_world() worked out (microseconds); returns how many cubes changed."""
         return self.cache.adopt(update)
 
+    def set_moving(self, moving):
+        """The moving cubes (moving.MovingCubes, or None) from now on: their D is evaluated at every step."""
+        if moving is not None and len(moving) and moving.k != self.model.k:
+            raise ValueError(f'moving cubes must be {self.model.k}-dimensional, got {moving.k}')
+        self.moving = moving
+
+    def _active_D(self, t):
+        """(D(q_j, t), dD/dt) of the active CBF: the static cache's, then the moving cubes' (docs/moving.md)."""
+        D = self.cache.at(self.active)
+        if self.moving is None:
+            return D, 0.0
+        D, rate = self.moving_margin(self.moving, self.active * self.dq, t, [D])
+        return float(D[0]), float(rate[0])
+
     def reset(self):
         """Forget the active CBF and the inputs sent (e.g. after the robot was moved); the next step switches."""
         self.active, self.last_switch = None, None
         self.estimator.reset()
 
-    def active_h(self, x):
-        """h_j(x) of the active CBF (10) at any state x (n,), e.g. the true one between steps; nan if none."""
+    def active_h(self, x, t=0.0):
+        """h_j(x, t) of the active CBF (10) at any state x (n,) and time t, e.g. the true one between steps;
+        nan if none."""
         if self.active is None:
             return math.nan
-        return self.cache.at(self.active) - self.lattice.V_at(np.asarray(x, float), self.active * self.dq)
+        return self._active_D(t)[0] - self.lattice.V_at(np.asarray(x, float), self.active * self.dq)
 
     def step(self, t, x, u_nom, stamp=None) -> FilterOutput:
         """Safe input for state x (n,) and nominal u_nom (m,) at time t (s). Never raises on numbers.
@@ -166,32 +187,33 @@ class LyapunovCBFFilter:
                 or t - self.last_switch >= self.switch_period - 1e-9:
             switched = True
             self.last_switch = t
-            if not self._switch(x):
-                return self._fallback(x, FALLBACK_OUTSIDE, switched)
+            if not self._switch(x, t):
+                return self._fallback(x, t, FALLBACK_OUTSIDE, switched)
         q = self.active * self.dq
-        h = self.cache.at(self.active) - self.lattice.V_at(x, q)          # (10)
+        D, D_rate = self._active_D(t)
+        h = D - self.lattice.V_at(x, q)                                    # (10)
         Py = self.P @ (x - self.T @ q)
-        Lf = -float(Py @ self.model.f(x))
+        Lf = D_rate - float(Py @ self.model.f(x))                          # dD/dt: moving cubes (docs/moving.md)
         a = -(Py @ self.model.g(x))                                         # Lg h
         h_robust = h - self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance())) \
             if self.noise_margin else h
         beta = -self.gamma * h_robust - Lf
         u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)   # (18)
         if not feasible:
-            return self._fallback(x, FALLBACK_INFEASIBLE, switched)
+            return self._fallback(x, t, FALLBACK_INFEASIBLE, switched)
         status = OK
         if self.enforce_over_hold:
-            u, status = self._hold(x, q, h, h - h_robust, u_nom, a, beta, u)
+            u, status = self._hold(t, x, q, h, h - h_robust, u_nom, a, beta, u)
         return self._output(u, h, status, switched, float(a @ u + Lf + self.gamma * h))  # (18)'s own residual
 
-    def _hold(self, x, q, h, margin, u_nom, a, beta, u):
+    def _hold(self, t, x, q, h, margin, u_nom, a, beta, u):
         """Keep h_j - margin >= (1 - gamma dt) (h - margin) at the model's state one switch period ahead under
         the held u, the integrated form of (18) (docs/safety.md), by tightening (18): along the hold
         d h_j / d(a'u) is dt to first order, so a deficit e asks for a'u larger by e / dt.  Returns (u, 'ok');
         when no input in the box meets it, or HOLD_ITERATIONS tries do not, (the CLF's LQR law toward q_j,
         clipped, 'hold_limited'): the fallback of an infeasible (18), which makes V fall and so h rise (App. A)."""
         dt = self.switch_period
-        D = self.cache.at(self.active) - margin
+        D = self._active_D(t + dt)[0] - margin
         target = (1.0 - self.gamma * dt) * (h - margin)
         for tries in range(HOLD_ITERATIONS + 1):
             deficit = target - (D - self.lattice.V_at(rk4_step(self.model, x, u, dt), q))
@@ -205,7 +227,7 @@ class LyapunovCBFFilter:
                 break
         return clf.lqr_law(self.model, self.K_lqr, x, q), HOLD_LIMITED
 
-    def _switch(self, x):
+    def _switch(self, x, t):
         """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0; False if none.
 
         The active q stays when its h is still the larger: sampling at the switch period can
@@ -218,6 +240,9 @@ class LyapunovCBFFilter:
         inside = box.values < self.b
         # D for the whole box, not just the ellipsoid: fewer, larger batches as the box moves.
         D = self.cache.lookup(box.lo, box.hi)
+        if self.moving is not None:
+            q = (np.indices(D.shape).reshape(self.model.k, -1).T + box.lo) * self.dq
+            D = self.moving_margin(self.moving, q, t, D.reshape(-1))[0].reshape(D.shape)
         candidates = inside & (D > 0)
         self.n_candidates = int(np.count_nonzero(candidates))
         if self.n_candidates == 0:
@@ -225,19 +250,19 @@ class LyapunovCBFFilter:
         h = np.where(candidates, D - box.values, -np.inf)
         best = np.argmax(h)
         if self.active is not None:
-            D_active = self.cache.at(self.active)
+            D_active = self._active_D(t)[0]
             if D_active > 0 and D_active - self.lattice.V_at(x, self.active * self.dq) >= h.flat[best]:
                 return True
         self.active = box.lo + np.array(np.unravel_index(best, h.shape))
         return True
 
-    def _fallback(self, x, status, switched):
+    def _fallback(self, x, t, status, switched):
         """The CLF's own LQR law toward the active q (or the lattice point nearest the state), clipped."""
         if self.active is None:
             self.active = np.rint(self.lattice.H_inv @ (self.lattice.TtP @ x) / self.dq).astype(int)
         q = self.active * self.dq
         u = clf.lqr_law(self.model, self.K_lqr, x, q)
-        h = self.cache.at(self.active) - self.lattice.V_at(x, q)
+        h = self._active_D(t)[0] - self.lattice.V_at(x, q)
         return self._output(u, h, status, switched, math.nan)
 
     def _output(self, u, h, status, switched, residual):

@@ -16,6 +16,7 @@ import os
 import numpy as np
 
 from .checks import positive, read_yaml
+from .moving import MovingCubes
 from .world import CubeWorld, cube_gaps
 
 
@@ -51,6 +52,15 @@ def random_cubes(count, size, bounds, seed, clear=(), clear_radius=0.0):
     if len(centers) < count:
         raise MapError(f'could place only {len(centers)} of {count} random cubes away from the clear points')
     return np.array(centers).reshape(-1, len(lo)), np.full(count, float(size))
+
+
+def random_moving(count, speed, size, bounds, seed, clear=(), clear_radius=0.0):
+    """MovingCubes: `count` cubes of edge `size` at `speed` (m/s) in uniformly random directions, inside
+    bounds, none within clear_radius of a clear point (the robot's start)."""
+    centers, sizes = random_cubes(count, size, bounds, seed, clear, clear_radius)
+    directions = np.random.default_rng(seed + 1).normal(size=centers.shape)
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    return MovingCubes(centers, sizes, speed * directions)
 
 
 def parse_map(data, source='<map>'):

@@ -50,20 +50,30 @@ class BoxMargin:
 
     def __call__(self, delta_q, half_width):
         """m(dq) (K,) for dq (K, k) and half_width float or (K,)."""
+        return self.with_gradient(delta_q, half_width)[0]
+
+    def with_gradient(self, delta_q, half_width):
+        """(m(dq) (K,), its gradient dm/d(dq) (K, k)).  Moving the box by d moves its minimiser z by d
+        (the same face stays active), so the gradient is Mz (envelope theorem); for the closed form it
+        is (1 - k c) diag(M) p sign(dq).  It moves a cube's margin: dD/dt = grad . v (docs/moving.md)."""
         dq = np.atleast_2d(np.asarray(delta_q, dtype=float))
         if dq.shape[1] != self.k:
             raise ValueError(f'delta_q must be (K, {self.k}), got shape {dq.shape}')
         hw = np.broadcast_to(np.asarray(half_width, dtype=float), dq.shape[:1])[:, None]
         if self.is_diagonal:
-            return self.closed_form(dq, hw)
+            scale = np.diag(self.M) * (1.0 - self.k * self.coupling)
+            p = np.maximum(np.abs(dq) - hw, 0.0)
+            return self.closed_form(dq, hw), scale * p * np.sign(dq)
         lo, hi = dq - hw, dq + hw
         c = np.where(self._upper[None], hi[:, None, :], lo[:, None, :])        # (K, S, k)
         z = np.einsum('sij,ksj->ksi', self._maps, c)
         tol = 1e-12 * (1.0 + np.abs(dq).max(axis=1) + hw[:, 0])[:, None, None]
         inside = np.all((z >= lo[:, None] - tol) & (z <= hi[:, None] + tol), axis=2)
         z = np.clip(z, lo[:, None], hi[:, None])    # keeps every candidate a point of the box
-        value = 0.5 * np.einsum('ksi,ij,ksj->ks', z, self.M, z)
-        return np.where(inside, value, np.inf).min(axis=1)
+        value = np.where(inside, 0.5 * np.einsum('ksi,ij,ksj->ks', z, self.M, z), np.inf)
+        best = value.argmin(axis=1)
+        rows = np.arange(len(dq))
+        return value[rows, best], z[rows, best] @ self.M
 
     def closed_form(self, dq, hw):
         """Eq. (13) and (16): p_i = max(|dq_i| - d, 0), m = 0.5 p'Mp, exact for diagonal M.

@@ -64,6 +64,12 @@ SECTIONS = {
               read_only=True),
         Param('grid_height', 2.0, 'occupancy_grid, 3-D robots: each occupied cell becomes a column of cubes this tall '
               '(m)', 0.01, 1000.0, read_only=True),
+        Param('moving_count', 0, 'random moving cubes (besides those with a velocity in map_file), bouncing off '
+              'the bounds', 0, 1000, read_only=True),
+        Param('moving_speed', 0.5, 'speed of the random moving cubes (m/s)', 0.0, 100.0, read_only=True),
+        Param('moving_size', 1.0, 'edge of the random moving cubes (m)', 0.01, 100.0, read_only=True),
+        Param('moving_period', 0.1, 'how often the moving cubes are published, with their velocities (s)', 0.01, 10.0,
+              read_only=True),
     ),
     'planner': (
         MODEL,
@@ -117,6 +123,8 @@ SECTIONS = {
               '1: the measurement as it is; lower smooths white noise (docs/safety.md)', 0.01, 1.0, read_only=True),
         Param('noise_margin', 0.0, 'enforce the CBF condition on h minus this many std. devs. of its error from '
               'the state estimate, sized from the innovations; 0: off (docs/safety.md)', 0.0, 10.0, read_only=True),
+        Param('moving_horizon', 0.6, 'moving cubes are inflated by how far they go in this time (s), a buffer for '
+              'the steps where no input meets the condition with dD/dt (docs/moving.md)', 0.0, 10.0, read_only=True),
         Param('state_timeout', 0.05, 'state older than this is stale: fallback (s)', 1e-3, 10.0),
         Param('nominal_timeout', 0.0, 'nominal older than this is stale: filter hover (s); 0: the interface '
               'default, 0.05 for cmd/nominal, 0.5 for cmd_vel_nominal', 0.0, 10.0),

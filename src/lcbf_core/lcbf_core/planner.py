@@ -290,6 +290,7 @@ class NominalPlanner:
         self.P = clf.lqr(model)                             # the hold and the carrot law: LQR with Q = I, R = I
         self.K = clf.lqr_gain(model, self.P)
         self.goal = None
+        self.moving = None
         self.route = self.route_points = self.path = None
         self.clearance_used = None
         self._retry_in = 0
@@ -316,6 +317,12 @@ class NominalPlanner:
             return False
         self.route = self.route_points = self.path = None
         return True
+
+    def set_moving(self, moving):
+        """Moving cubes (moving.MovingCubes, or None): the carrot stops short of the first one within the
+        plan clearance of the route ahead, so the nominal waits for a crossing cube instead of pushing
+        the filter into it.  The route itself is planned on the static cubes."""
+        self.moving = moving
 
     def set_goal(self, goal):
         self.goal = np.asarray(goal, float)
@@ -468,8 +475,11 @@ class NominalPlanner:
         the cubes as the route: the law toward it outruns neither the level set nor the route's clearance
         at a corner."""
         here = carrot = self.path.at(s)
-        for lead in self.CARROT_STEPS[1:]:
-            point = self.path.at(s + lead)
+        points = [self.path.at(s + lead) for lead in self.CARROT_STEPS[1:]]
+        if self.moving is not None and len(self.moving):
+            near = self.moving.distance(np.array(points)) <= self.robot_radius + self.plan_clearance
+            points = points[:int(np.argmax(near))] if near.any() else points
+        for lead, point in zip(self.CARROT_STEPS[1:], points):
             y = x - self.model.equilibrium(point)
             if 0.5 * y @ self.P @ y > self.carrot_level or not segment_free(self.grid, here, point, leaving=True):
                 break

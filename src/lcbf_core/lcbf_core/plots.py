@@ -14,10 +14,11 @@ def _cube_faces(c, s):
     return [corners[list(f)] for f in idx]
 
 
-def plot_trajectories(path, world, runs, title='', labels=None):
+def plot_trajectories(path, world, runs, title='', labels=None, moving=None):
     """runs: list of (positions (T, k), speeds (T,), start, goal). Saves a PNG at `path`.
 
     Paths are coloured by speed, or with labels (one per run) in one colour each with a legend.
+    moving: the moving cubes' centres (T, N, k), drawn as orange tracks ending in a square.
     """
     k = world.k
     colours = plt.rcParams['axes.prop_cycle'].by_key()['color']
@@ -58,6 +59,9 @@ def plot_trajectories(path, world, runs, title='', labels=None):
         ax.set_xlabel('x (m)')
         ax.set_ylabel('y (m)')
         ax.set_zlabel('z (m)')
+    for track in ([] if moving is None or not len(moving) else np.swapaxes(moving, 0, 1)):
+        ax.plot(*track.T, color='tab:orange', lw=1.0, alpha=0.8)
+        ax.plot(*track[-1], 's', color='tab:orange', ms=5)
     if world.bounds is not None:
         lo, hi = world.bounds
         ax.set_xlim(lo[0], hi[0])

@@ -26,6 +26,6 @@ def write_run(out_dir, model, world, result, start, goal, title=''):
     pos = result.x[:, list(model.position_index)] if len(result.t) else np.zeros((0, model.k))
     vel = result.x[:, [i + 1 for i in model.position_index]] if len(result.t) else np.zeros((0, model.k))
     plot_trajectories(os.path.join(out_dir, 'trajectory.png'), world,
-                      [(pos, np.linalg.norm(vel, axis=1), start, goal)], title)
+                      [(pos, np.linalg.norm(vel, axis=1), start, goal)], title, moving=result.moving)
     plot_h(os.path.join(out_dir, 'h.png'), result.t, result.h)
     return summary

@@ -4,6 +4,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .moving import frozen
+
+# A collision after the filter found no input meeting its condition (fallback_infeasible, hold_limited)
+# within this long counts as boxed in: a moving cube the input box could not outrun.
+BOXED_IN_WINDOW = 0.5
+
 
 def rk4_step(model, x, u, dt):
     """One classical Runge-Kutta step of x' = f(x) + g(x) u, eq. (1), with u held over dt."""
@@ -18,7 +24,7 @@ def rk4_step(model, x, u, dt):
 class ScenarioResult:
     """Per control step: t (s), state x, input u, nominal u_nom, h (at the measured state), h_true (the
     active CBF's h at the true state, least over the step's integration steps), filter status, active q,
-    step time (ms)."""
+    step time (ms), the moving cubes' centres (empty without)."""
 
     t: np.ndarray
     x: np.ndarray
@@ -36,6 +42,14 @@ class ScenarioResult:
     left_map: bool
     method: str
     seed: int
+    moving: np.ndarray = None
+
+    def boxed_in(self):
+        """A collision within BOXED_IN_WINDOW of a step where no input met the filter's condition."""
+        if not self.collided or not len(self.t):
+            return False
+        recent = self.t >= self.t[-1] - BOXED_IN_WINDOW
+        return bool(np.any(np.isin(np.array(self.status)[recent], ('fallback_infeasible', 'hold_limited'))))
 
     def summary(self):
         statuses = np.array(self.status)
@@ -43,6 +57,7 @@ class ScenarioResult:
             'no_route': False,
             'reached_goal': bool(self.reached_goal),
             'collided': bool(self.collided),
+            'boxed_in': self.boxed_in(),
             'left_map': bool(self.left_map),
             'min_clearance_m': round(float(self.min_clearance_m), 4),
             'time_to_goal_s': None if not self.reached_goal else round(float(self.time_to_goal_s), 3),
@@ -64,7 +79,7 @@ def least(values):
 
 def run_scenario(model, world, safety, planner, start, goal, duration, control_period=0.01, dt=1e-3,
                  robot_radius=0.2, goal_tolerance=0.5, noise=0.0, delay=0.0, seed=0, method='lcbf',
-                 progress=None, sensed=None):
+                 progress=None, sensed=None, moving=None):
     """Fly start -> goal for at most `duration` s; stops at the goal, on a collision, or more than
     1 m outside the map's bounds (left_map).
 
@@ -75,6 +90,8 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     the state the controller sees.  progress(fraction) is called about once a second of sim time.
     sensed: a sensing.SensedMap; then the filter and the planner know only the map it builds from the true
     position (safety.set_world, planner.update_world), while collisions are checked against `world`.
+    moving: a moving.MovingTruth; its cubes move (and count for collisions) at every integration step and
+    are told to the filter and the planner every update_period (docs/moving.md).
     """
     rng = np.random.default_rng(seed + 7919)
     substeps = max(1, int(round(control_period / dt)))
@@ -82,8 +99,9 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     pos = list(model.position_index)
     x = model.equilibrium(np.asarray(start, float))
     history = [x.copy()] * (delay_steps + 1)
-    rows = {key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'h_true', 'status', 'q', 'ms')}
-    active_h = getattr(safety, 'active_h', lambda x: np.nan)          # baselines have no active CBF
+    rows = {key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'h_true', 'status', 'q', 'ms', 'moving')}
+    cubes, next_update, known = (moving.cubes if moving else None), 0.0, world
+    active_h = getattr(safety, 'active_h', lambda x, t: np.nan)          # baselines have no active CBF
     min_clearance, collided, reached, t_goal, left = np.inf, False, False, np.nan, False
     search = 2.0 + robot_radius
     n_steps = int(round(duration / control_period))
@@ -92,8 +110,16 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         if sensed is not None:
             seen = sensed.update(t, x[pos])
             if seen is not None:
+                known = seen
                 safety.set_world(seen)
                 planner.update_world(seen)
+        if moving is not None and t >= next_update - 1e-9:
+            next_update = t + moving.update_period
+            if moving.frozen:
+                safety.set_world(frozen(known, cubes))
+            else:
+                safety.set_moving(cubes)
+            planner.set_moving(cubes)
         measured = history[0] + rng.normal(size=model.n) * noise if noise > 0 else history[0]
         u_nom = planner.command(measured, t).u
         t0 = time.perf_counter()
@@ -102,11 +128,16 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         for key, value in (('t', t), ('x', x.copy()), ('u', out.u), ('u_nom', u_nom), ('h', out.h),
                            ('status', out.status), ('q', out.q)):
             rows[key].append(value)
-        h_true = active_h(x)
-        for _ in range(substeps):
+        if moving is not None:
+            rows['moving'].append(cubes.centers.copy())
+        h_true = active_h(x, t)
+        for j in range(substeps):
             x = rk4_step(model, x, out.u, dt)
-            h_true = min(h_true, active_h(x))
+            h_true = min(h_true, active_h(x, t + (j + 1) * dt))
             clearance = world.distance(x[pos], max_range=search)[0] - robot_radius
+            if moving is not None:
+                cubes = cubes.advanced(dt, world.bounds)
+                clearance = min(clearance, cubes.distance(x[pos])[0] - robot_radius)
             min_clearance = min(min_clearance, clearance)
             if clearance <= 0:
                 collided = True
@@ -129,4 +160,4 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         h=np.array(rows['h'], float), h_true=np.array(rows['h_true'], float), status=rows['status'],
         q=np.array(rows['q']), step_ms=np.array(rows['ms']),
         reached_goal=reached, collided=collided, min_clearance_m=min_clearance, time_to_goal_s=t_goal,
-        left_map=left, method=method, seed=seed)
+        left_map=left, method=method, seed=seed, moving=np.array(rows['moving']))

@@ -1,0 +1,118 @@
+"""Moving cubes: obstacles with a velocity, and their part of D(q, t) with its time derivative
+(docs/moving.md).
+
+The filter assumes each cube keeps its velocity until the next update (a tracker's constant-velocity
+model); the simulated truth bounces them off the bounds.  Static cubes keep the D(q) cache; the moving
+ones, few, are evaluated at every step.
+"""
+import numpy as np
+
+from .margin import BoxMargin
+from .world import CubeWorld, cube_gaps
+
+
+class MovingCubes:
+    """N cubes: centres (N, k) at time `stamp` (s), edge lengths (N,), velocities (N, k) in m/s."""
+
+    def __init__(self, centers, sizes, velocities, stamp=0.0):
+        self.centers = np.asarray(centers, float).reshape(len(sizes), -1)
+        self.sizes = np.asarray(sizes, float).reshape(-1)
+        self.velocities = np.asarray(velocities, float).reshape(self.centers.shape)
+        self.stamp = float(stamp)
+        if not (np.all(np.isfinite(self.centers)) and np.all(np.isfinite(self.velocities))
+                and np.all(np.isfinite(self.sizes))):
+            raise ValueError('moving cubes: centres, sizes and velocities must be finite')
+        if np.any(self.sizes <= 0):
+            raise ValueError('moving cubes: sizes must be positive')
+        self.k = self.centers.shape[1]
+
+    def __len__(self):
+        return len(self.sizes)
+
+    def at(self, t):
+        """Centres (N, k) at time t under constant velocity."""
+        return self.centers + self.velocities * (t - self.stamp)
+
+    def advanced(self, dt, bounds):
+        """The cubes dt later, bouncing off the faces of bounds = (lo, hi) (the simulated truth)."""
+        c, v = self.centers + self.velocities * dt, self.velocities.copy()
+        lo, hi = bounds[0] + self.sizes[:, None] / 2, bounds[1] - self.sizes[:, None] / 2
+        below, above = c < lo, c > hi
+        c = np.where(below, 2 * lo - c, np.where(above, 2 * hi - c, c))
+        v[below | above] *= -1
+        return MovingCubes(c, self.sizes, v, self.stamp + dt)
+
+    def distance(self, points, t=None):
+        """Euclidean distance (P,) from each point (P, k) to the nearest cube at time t (default stamp)."""
+        if not len(self):
+            return np.full(len(np.atleast_2d(points)), np.inf)
+        centers = self.centers if t is None else self.at(t)
+        gap = cube_gaps(np.atleast_2d(points)[:, None, :] - centers[None], self.sizes[None, :, None] / 2)
+        return np.linalg.norm(gap, axis=2).min(axis=1)
+
+
+# Below this weight exp(-m/b) a moving cube no longer counts: s(m) = b there (m > 9.2 b).
+NEGLIGIBLE = 1e-4
+
+
+class MovingMargin:
+    """The moving cubes' part of D(q, t) and dD/dt (docs/moving.md): per cube s(m(c_i(t) - q)) - eps with
+    s(m) = b (1 - exp(-m / b)), which is below both m and b and, unlike min(b, m), smooth: the rate a cube
+    asks of the robot grows as it comes nearer instead of jumping in where m reaches b.  Each cube is
+    inflated by |v| horizon: where no input meets the condition, the robot eats into that buffer first."""
+
+    def __init__(self, M, b, eps, robot_radius, horizon=0.0):
+        self.margin = BoxMargin(M)
+        self.b, self.eps, self.robot_radius, self.horizon = float(b), float(eps), float(robot_radius), float(horizon)
+        self.lam = float(np.linalg.eigvalsh(M)[0])
+        if self.margin.is_diagonal:
+            self.lam = min(self.lam, (1.0 - len(M) * self.margin.coupling) * float(np.diag(M).min()))
+
+    def saturate(self, m):
+        """(s(m), ds/dm): s = b (1 - exp(-m/b)), and b where exp(-m/b) < NEGLIGIBLE."""
+        weight = np.exp(-np.asarray(m, float) / self.b)
+        counts = weight >= NEGLIGIBLE
+        return np.where(counts, self.b * (1.0 - weight), self.b), np.where(counts, weight, 0.0)
+
+    def __call__(self, moving, q, t, below):
+        """(D (K,), dD/dt (K,)) at lattice positions q (K, k) and time t, where the moving cubes bring D under
+        `below` (K,), the static D; elsewhere (below, 0).  A cube counts only where s(0.5 lam |gap|^2) <
+        below + eps: m >= that bound (dcache) and s is increasing, so the others cannot give the min."""
+        q = np.atleast_2d(q)
+        D, rate = np.array(below, float), np.zeros(len(q))
+        if moving is None or not len(moving):
+            return D, rate
+        delta = moving.at(t)[None] - q[:, None]                                   # (K, N, k)
+        half = moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(moving.velocities, axis=1)
+        gap = cube_gaps(delta, half[None, :, None])
+        lower = self.saturate(0.5 * self.lam * np.einsum('knd,knd->kn', gap, gap))[0]
+        rows, cols = np.nonzero(lower < (D + self.eps)[:, None])
+        if len(rows):
+            m, grad = self.margin.with_gradient(delta[rows, cols], half[cols])
+            s, slope = self.saturate(m)
+            value = s - self.eps
+            d_dt = slope * np.einsum('pd,pd->p', grad, moving.velocities[cols])
+            order = np.lexsort((value, rows))                    # per point, its least value first
+            rows, value, d_dt = rows[order], value[order], d_dt[order]
+            first = np.r_[True, rows[1:] != rows[:-1]]
+            rows, value, d_dt = rows[first], value[first], d_dt[first]
+            lower = value < D[rows]
+            D[rows[lower]], rate[rows[lower]] = value[lower], d_dt[lower]
+        return D, rate
+
+
+def frozen(world, moving):
+    """`world` with the moving cubes added as static ones where they are now: what a filter that ignores
+    their velocity (the static filter) knows."""
+    if moving is None or not len(moving):
+        return world
+    return CubeWorld(np.vstack([world.centers, moving.centers]), np.r_[world.sizes, moving.sizes], world.bounds,
+                     world.frame_id, walls=world.walls)
+
+
+class MovingTruth:
+    """The moving cubes of a simulation: the truth (bouncing inside the map's bounds), told to the filter and the
+    planner every update_period s, as velocities (the moving-aware filter) or frozen in place (frozen)."""
+
+    def __init__(self, cubes, update_period=0.1, frozen=False):
+        self.cubes, self.update_period, self.frozen = cubes, float(update_period), bool(frozen)

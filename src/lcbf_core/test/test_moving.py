@@ -1,0 +1,114 @@
+"""Moving cubes (docs/moving.md): the margin's gradient, D(q, t) and dD/dt against brute force, and closed
+loops whose true h, worked out over the cubes' true positions, stays >= 0."""
+import math
+
+import numpy as np
+import pytest
+
+from lcbf_core import CubeWorld
+from lcbf_core.factory import make_filter, make_planner
+from lcbf_core.margin import BoxMargin
+from lcbf_core.moving import MovingCubes, MovingMargin, MovingTruth, frozen
+from lcbf_core.params import load_config
+from lcbf_core.sim import run_scenario
+
+COUPLED = np.array([[2.0, 0.9, 0.3], [0.9, 1.5, -0.4], [0.3, -0.4, 1.0]])
+
+
+@pytest.mark.parametrize('M', [COUPLED, np.diag([2.0, 1.5, 1.0])], ids=['coupled', 'diagonal'])
+def test_the_margin_gradient_is_its_central_difference(M):
+    margin = BoxMargin(M)
+    rng = np.random.default_rng(1)
+    dq = rng.uniform(-3, 3, (200, 3))
+    half = rng.uniform(0.2, 1.0, 200)
+    _, grad = margin.with_gradient(dq, half)
+    h = 1e-6
+    for axis in range(3):
+        step = np.zeros(3)
+        step[axis] = h
+        numeric = (margin(dq + step, half) - margin(dq - step, half)) / (2 * h)
+        np.testing.assert_allclose(grad[:, axis], numeric, atol=1e-5)
+
+
+def saturated(m, b):
+    """s(m) = b (1 - exp(-m/b)), b where exp(-m/b) < 1e-4 (docs/moving.md), one value at a time."""
+    w = math.exp(-m / b)
+    return b * (1 - w) if w >= 1e-4 else b
+
+
+def brute_D(M, b, eps, r, cubes, q, t, below, horizon=0.0):
+    """min(below, min over every cube, inflated by |v| horizon, of s(m) - eps): every cube, no pruning."""
+    margin = BoxMargin(M)
+    half = cubes.sizes / 2 + r + horizon * np.linalg.norm(cubes.velocities, axis=1)
+    return np.array([min(d, min(saturated(margin(c[None] - p, w)[0], b) - eps for c, w in zip(cubes.at(t), half)))
+                     for p, d in zip(q, below)])
+
+
+@pytest.mark.parametrize('horizon', [0.0, 0.6])
+@pytest.mark.parametrize('M', [COUPLED, np.diag([2.0, 1.5, 1.0])], ids=['coupled', 'diagonal'])
+def test_moving_D_and_its_rate_against_brute_force(M, horizon):
+    rng = np.random.default_rng(2)
+    cubes = MovingCubes(rng.uniform(0, 6, (6, 3)), rng.uniform(0.5, 2.0, 6), rng.uniform(-1, 1, (6, 3)), stamp=0.3)
+    q = np.round(rng.uniform(-1, 7, (400, 3)) / 0.2) * 0.2
+    below = rng.uniform(0.2, 1.5, 400) - 1e-3
+    mm = MovingMargin(M, 1.5, 1e-3, 0.2, horizon)
+    t = 1.1
+    D, rate = mm(cubes, q, t, below)
+    np.testing.assert_allclose(D, brute_D(M, 1.5, 1e-3, 0.2, cubes, q, t, below, horizon), atol=1e-12)
+    h = 1e-6
+    numeric = (brute_D(M, 1.5, 1e-3, 0.2, cubes, q, t + h, below, horizon) -
+               brute_D(M, 1.5, 1e-3, 0.2, cubes, q, t - h, below, horizon)) / (2 * h)
+    smooth = np.abs(numeric - rate) < 1e-3
+    assert smooth.mean() > 0.97                  # the rest sit where the minimising piece changes
+    assert np.count_nonzero(rate) > 50           # the moving cubes do attain the min at many points
+
+
+def test_frozen_adds_the_cubes_where_they_are():
+    world = CubeWorld([[1.0, 1.0, 1.0]], [1.0], bounds=(np.zeros(3), np.full(3, 5.0)))
+    cubes = MovingCubes([[3.0, 3.0, 3.0]], [0.5], [[1.0, 0.0, 0.0]])
+    both = frozen(world, cubes)
+    assert len(both) == 2 and both.distance(np.array([[3.0, 3.0, 3.5]]))[0] == pytest.approx(0.25)
+
+
+def test_cubes_bounce_off_the_bounds():
+    cubes = MovingCubes([[4.5, 1.0]], [1.0], [[1.0, 0.0]])
+    bounds = (np.zeros(2), np.full(2, 5.0))
+    for _ in range(100):
+        cubes = cubes.advanced(0.01, bounds)
+    np.testing.assert_allclose(cubes.centers, [[3.5, 1.0]], atol=1e-9)   # touching the wall at 4.5: back 1 m
+    np.testing.assert_allclose(cubes.velocities, [[-1.0, 0.0]])
+
+
+CASES = {   # start, goal, cube centre, velocity: a cube that crosses the route as the robot gets there, one
+            # that chases it from 2 m behind (faster ones leave no input that meets (18) with time)
+    'crossing': ([2.5, 5.0, 5.0], [12.5, 5.0, 5.0], [7.0, 7.5, 5.1], [0.0, -0.5, 0.0]),
+    'chasing': ([3.0, 5.0, 5.0], [12.5, 5.0, 5.0], [1.0, 5.0, 5.0], [0.6, 0.0, 0.0]),
+}
+
+
+def fly(case, frozen_cubes):
+    """(filter, result, the true h of each step's active CBF): h by brute force over the cube where it truly
+    was then (it does not bounce within these flights)."""
+    config = load_config('config/uav3d_moving.yaml')
+    world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=(np.zeros(3), np.full(3, 14.0)))
+    start, goal, centre, velocity = (np.array(v, float) for v in CASES[case])
+    cubes = MovingCubes([centre], [1.0], [velocity])
+    filt, planner = make_filter(config, world), make_planner(config, world, seed=0)
+    planner.set_goal(goal)
+    result = run_scenario(planner.model, world, filt, planner, start, goal, 20.0,
+                          moving=MovingTruth(cubes, 0.1, frozen_cubes))
+    true_h = []
+    for x, q, t, centres in zip(result.x, result.q, result.t, result.moving):
+        truth = MovingCubes(centres, [1.0], [velocity], stamp=t)
+        D = brute_D(filt.M, filt.b, filt.eps, 0.2, truth, q[None], t, [filt.b - filt.eps])[0]
+        true_h.append(D - filt.lattice.V_at(x, q))
+    return result, min(true_h)
+
+
+@pytest.mark.parametrize('case', CASES)
+def test_a_moving_cube_is_avoided_with_the_true_h_above_zero(case):
+    result, true_h = fly(case, frozen_cubes=False)
+    assert not result.collided and result.reached_goal
+    assert true_h >= -1e-3, true_h
+    _, frozen_h = fly(case, frozen_cubes=True)       # the static filter, same updates: h < 0 on the way
+    assert frozen_h < -0.01, frozen_h
