@@ -8,8 +8,9 @@ nominals are then replayed, on one core, through
   - the same in a 300 x 300 x 30 m world of the same cubes tiled 10 x 10
     (100x the cubes at the same density, the trajectory in a middle tile),
   - the paper's filter in the small world: no walls, (18) at the instant only,
+  - the first filter with 10 cubes of 1 m moving at 1 m/s across the corridor (docs/moving.md),
   - the straightforward Algorithm 1 (lcbf_core.reference), every 10th step.
-The three filters step in turn along the same states, so noise hits them alike.
+The four filters step in turn along the same states, so noise hits them alike.
 All figures come from the same run; the targets are ratios and absolute bounds.
 """
 import argparse
@@ -22,6 +23,7 @@ import numpy as np
 
 from lcbf_core import CubeWorld, LyapunovCBFFilter, clf, models
 from lcbf_core.maps import random_cubes
+from lcbf_core.moving import MovingCubes
 from lcbf_core.reference import ReferenceFilter
 from lcbf_core.sim import rk4_step
 
@@ -34,6 +36,17 @@ def corridor_world(seed):
     centers, sizes = random_cubes(300, 2.0, (np.zeros(3), np.full(3, 30.0)), seed, clear=line,
                                   clear_radius=0.35)
     return centers, sizes
+
+
+def crossing_cubes(xs, model, count=10, speed=1.0, seed=3):
+    """`count` 1 m cubes that cross the recorded flight: each is 3 m to the side of a point of it and
+    heads back across it at `speed`, so it passes near the robot during the replay."""
+    rng = np.random.default_rng(seed)
+    path = xs[:, list(model.position_index)]
+    at = path[np.linspace(0, len(path) - 1, count + 2).astype(int)[1:-1]]
+    side = rng.normal(size=at.shape)
+    side /= np.linalg.norm(side, axis=1, keepdims=True)
+    return MovingCubes(at + 3.0 * side, np.ones(count), -speed * side)
 
 
 def record_trajectory(model, P, world, steps):
@@ -105,10 +118,13 @@ def main():
     xs, us = record_trajectory(model, P, small, args.steps)
     clearance = small.distance(xs[:, list(model.position_index)]) - TABLE_I_B['robot_radius']
     gc.collect()
-    t_small, t_large, t_paper = time_filters(
+    with_moving = LyapunovCBFFilter(model, P, walled, **TABLE_I_B)
+    with_moving.set_moving(crossing_cubes(xs, model))
+    t_small, t_large, t_paper, t_moving = time_filters(
         [(LyapunovCBFFilter(model, P, walled, **TABLE_I_B), np.zeros(3)),
          (LyapunovCBFFilter(model, P, large, **TABLE_I_B), offset),
-         (LyapunovCBFFilter(model, P, small, enforce_over_hold=False, **TABLE_I_B), np.zeros(3))], xs, us)
+         (LyapunovCBFFilter(model, P, small, enforce_over_hold=False, **TABLE_I_B), np.zeros(3)),
+         (with_moving, np.zeros(3))], xs, us)
     t_ref = time_reference(ReferenceFilter(model, P, small, **{k: TABLE_I_B[k] for k in
                                                                ('b', 'dq', 'robot_radius', 'gamma', 'eps')}),
                            xs, us, every=10)
@@ -121,6 +137,7 @@ def main():
     print(row(f'filter, 30 m world, {len(small)} cubes', t_small, p50_small))
     print(row(f'filter, 300 m world, {len(large)} cubes', t_large, p50_small))
     print(row("paper's filter, 30 m world", t_paper, p50_small))
+    print(row('filter, 30 m world, 10 moving cubes', t_moving, p50_small))
     print(row('reference Algorithm 1, 30 m world', t_ref, p50_small))
 
     speedup = np.percentile(t_ref, 50) / p50_small
@@ -130,6 +147,8 @@ def main():
         ('filter p99 <= 1 ms', np.percentile(t_small, 99) <= 1.0),
         (f'speed-up over reference >= 30x (got {speedup:.0f}x)', speedup >= 30),
         (f'300 m world p50 <= 1.3x the 30 m world (got {scale:.2f}x)', scale <= 1.3),
+        (f'10 moving cubes: p99 <= 1 ms (got {np.percentile(t_moving, 99):.3f}; static '
+         f'{np.percentile(t_small, 99):.3f})', np.percentile(t_moving, 99) <= 1.0),
     ]
     for text, ok in checks:
         print(f'{"PASS" if ok else "FAIL"}  {text}')

@@ -6,8 +6,16 @@ import sys
 
 import numpy as np
 
-from .factory import (make_baseline, make_filter, make_moving, make_planner, make_sensed_map, model_from,
-                      truth_from, walled)
+from .factory import (
+    make_baseline,
+    make_filter,
+    make_moving,
+    make_planner,
+    make_sensed_map,
+    model_from,
+    truth_from,
+    walled,
+)
 from .maps import MapError, check_free, load_map
 from .moving import MovingTruth
 from .params import ConfigError, load_config, section_values
@@ -73,10 +81,10 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
         raise ConfigError('--duration must be positive, --noise and --delay non-negative')
     if unknown and method != 'lcbf':
         raise ConfigError('--unknown flies the lcbf filter only: the baselines take no map updates')
-    if config['map_server']['moving_count'] and method != 'lcbf':
+    if (config['map_server']['moving_count'] or world.moving is not None) and method != 'lcbf':
         raise ConfigError('--moving flies the lcbf filter only: the baselines take no map updates')
     world = walled(world, config['safety_filter'])          # the collision check counts them too
-    cubes = make_moving(config, world.bounds, start, seed)
+    cubes = make_moving(config, world, start, seed)
     moving = None if cubes is None else MovingTruth(cubes, config['map_server']['moving_period'], frozen)
     sensed = make_sensed_map(config, world, seed) if unknown else None
     known = sensed.empty() if unknown else world

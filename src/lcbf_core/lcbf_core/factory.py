@@ -5,6 +5,7 @@ from . import clf, models
 from .baselines import ApfECBF, DistanceECBF
 from .filter import LyapunovCBFFilter
 from .maps import MapError, load_map, random_cubes, random_moving
+from .moving import joined
 from .planner import NominalPlanner
 from .sensing import SensedMap, VoxelMap, make_sensor
 from .world import CubeWorld
@@ -102,11 +103,11 @@ def make_sensed_map(config, truth, seed=0):
 MOVING_CLEAR = 2.0      # m: no random moving cube starts closer than this to the robot
 
 
-def make_moving(config, bounds, start, seed):
-    """The map_server section's random moving cubes (moving_count of moving_size at moving_speed) inside
-    bounds, none within MOVING_CLEAR of the start; None when moving_count is 0."""
+def make_moving(config, world, start, seed):
+    """The moving cubes: the map file's (world.moving) and the map_server section's random ones (moving_count
+    of moving_size at moving_speed) inside the world's bounds, none within MOVING_CLEAR of the start; None
+    when there are none."""
     server = config['map_server']
-    if not server['moving_count']:
-        return None
-    return random_moving(server['moving_count'], server['moving_speed'], server['moving_size'], bounds, seed,
-                         clear=[start], clear_radius=MOVING_CLEAR)
+    extra = random_moving(server['moving_count'], server['moving_speed'], server['moving_size'], world.bounds,
+                          seed, clear=[start], clear_radius=MOVING_CLEAR) if server['moving_count'] else None
+    return joined(world.moving, extra)

@@ -80,7 +80,7 @@ def parse_map(data, source='<map>'):
     hi = _vector(bounds['max'], k, f'{source}: bounds.max')
     if np.any(hi <= lo):
         raise MapError(f'{source}: bounds: max {hi.tolist()} must exceed min {lo.tolist()} on every axis')
-    centers, sizes = [], []
+    centers, sizes, moving = [], [], []
     obstacles = data.get('obstacles') or []
     if not isinstance(obstacles, list):
         raise MapError(f'{source}: obstacles: expected a list, got {obstacles!r}')
@@ -92,6 +92,9 @@ def parse_map(data, source='<map>'):
         s = positive(f'{where}.size', ob['size'], MapError)
         if np.any(c - s / 2 < lo) or np.any(c + s / 2 > hi):
             raise MapError(f'{where}: cube at {c.tolist()} of size {s} lies outside the bounds')
+        if 'velocity' in ob:
+            moving.append((c, s, _vector(ob['velocity'], k, f'{where}.velocity')))
+            continue
         centers.append(c)
         sizes.append(s)
     if data.get('random') is not None:
@@ -114,8 +117,11 @@ def parse_map(data, source='<map>'):
     walls = data.get('walls', False)
     if not isinstance(walls, bool):
         raise MapError(f'{source}: walls: expected true or false, got {walls!r}')
-    return CubeWorld(np.array(centers).reshape(-1, k), np.array(sizes), bounds=(lo, hi),
-                     frame_id=str(data.get('frame_id', 'map')), walls=walls)
+    world = CubeWorld(np.array(centers).reshape(-1, k), np.array(sizes), bounds=(lo, hi),
+                      frame_id=str(data.get('frame_id', 'map')), walls=walls)
+    # Cubes with a velocity move (docs/moving.md): they are not in the world, which is static.
+    world.moving = MovingCubes(*map(np.array, zip(*moving))) if moving else None
+    return world
 
 
 def grid_to_cubes(occupied, resolution, origin, k=2, height=2.0):

@@ -40,7 +40,9 @@ class MovingCubes:
         below, above = c < lo, c > hi
         c = np.where(below, 2 * lo - c, np.where(above, 2 * hi - c, c))
         v[below | above] *= -1
-        return MovingCubes(c, self.sizes, v, self.stamp + dt)
+        out = object.__new__(MovingCubes)          # checked once, in __init__: this runs every millisecond
+        out.__dict__.update(self.__dict__, centers=c, velocities=v, stamp=self.stamp + dt)
+        return out
 
     def distance(self, points, t=None):
         """Euclidean distance (P,) from each point (P, k) to the nearest cube at time t (default stamp)."""
@@ -99,6 +101,15 @@ class MovingMargin:
             lower = value < D[rows]
             D[rows[lower]], rate[rows[lower]] = value[lower], d_dt[lower]
         return D, rate
+
+
+def joined(*parts):
+    """One MovingCubes of the parts that are not None; None if there are none."""
+    parts = [p for p in parts if p is not None and len(p)]
+    if not parts:
+        return None
+    return MovingCubes(np.vstack([p.centers for p in parts]), np.concatenate([p.sizes for p in parts]),
+                       np.vstack([p.velocities for p in parts]), parts[0].stamp)
 
 
 def frozen(world, moving):

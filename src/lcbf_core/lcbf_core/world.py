@@ -42,6 +42,7 @@ class CubeWorld:
         if walls and self.bounds is None:
             raise ValueError('walls need bounds')
         self.walls = bool(walls)
+        self.moving = None          # a map file's cubes with a velocity (maps.parse_map), apart from these
         self.cell_size = float(cell_size) if cell_size else max(2.0 * sizes.max(initial=0.0), 1.0)
         half = sizes[:, None] / 2
         lo = np.floor((centers - half) / self.cell_size).astype(np.int64)

@@ -9,6 +9,9 @@ Inputs <-> messages: lcbf_ros.commands.
 
 Maps <-> visualization_msgs/MarkerArray: one CUBE_LIST marker per cube size (ns 'obstacles')
 and one CUBE (ns 'bounds') for the map's bounds.  Planar maps live in the x-z plane.
+Moving cubes <-> MarkerArray (map/moving): a DELETEALL, then per cube a CUBE (ns 'moving', id i) at its
+centre at the header stamp and an ARROW (ns 'moving_velocity', id i) from the centre to centre + velocity
+(the velocity in m/s, as a 1 s displacement).
 """
 import math
 
@@ -19,8 +22,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from lcbf_core import CubeWorld
 from lcbf_core.models import RigidBody
+from lcbf_core.moving import MovingCubes
 
 from .marker_cdr import MapMarker, read_marker_array
+from .qos import STREAM
 
 ENU_AXES = {2: (0, 2), 3: (0, 1, 2)}      # model position axis -> ENU axis
 
@@ -169,6 +174,62 @@ def receive_map(log, k, data, use):
         use(world_from_markers(k, read_marker_array(data)))
     except ValueError as e:
         log.error(f'map/obstacles refused, keeping the last good map: {e}')
+
+
+def moving_to_markers(k, cubes, stamp, frame_id='map'):
+    """The map/moving MarkerArray of MovingCubes `cubes` (positions at `stamp`)."""
+    msg = MarkerArray(markers=[Marker(action=Marker.DELETEALL)])
+    for i, (c, size, v) in enumerate(zip(to_enu(k, cubes.centers), cubes.sizes, to_enu(k, cubes.velocities))):
+        cube, arrow = Marker(), Marker()
+        for m, ns, kind in ((cube, 'moving', Marker.CUBE), (arrow, 'moving_velocity', Marker.ARROW)):
+            m.header.stamp, m.header.frame_id = stamp, frame_id
+            m.ns, m.id, m.type, m.action = ns, i, kind, Marker.ADD
+            m.pose.orientation.w = 1.0
+            m.color.r, m.color.g, m.color.b, m.color.a = 1.0, 0.55, 0.0, 0.8
+        cube.pose.position.x, cube.pose.position.y, cube.pose.position.z = map(float, c)
+        cube.scale.x = cube.scale.y = cube.scale.z = float(size)
+        arrow.points = [Point(x=float(a), y=float(b), z=float(d)) for a, b, d in (c, c + v)]
+        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.05, 0.1, 0.1
+        msg.markers += [cube, arrow]
+    return msg
+
+
+def markers_to_moving(k, msg, frame_id='map'):
+    """MovingCubes from a map/moving MarkerArray, their centres at the stamp of the cubes' headers (s);
+    ValueError naming the problem (another frame, a cube without its arrow, non-finite or bad values)."""
+    cubes, arrows, stamp = {}, {}, None
+    for m in msg.markers:
+        if m.action != Marker.ADD:
+            continue
+        if m.header.frame_id not in ('', frame_id):
+            raise ValueError(f'moving marker {m.ns}/{m.id} is in frame {m.header.frame_id!r}, not {frame_id!r}')
+        if m.ns == 'moving' and m.type == Marker.CUBE:
+            cubes[m.id] = (np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z]), m.scale.x)
+            stamp = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+        elif m.ns == 'moving_velocity' and m.type == Marker.ARROW:
+            if len(m.points) != 2:
+                raise ValueError(f'moving_velocity/{m.id}: an arrow needs 2 points, got {len(m.points)}')
+            arrows[m.id] = np.array([[p.x, p.y, p.z] for p in m.points])
+    if set(cubes) != set(arrows):
+        raise ValueError(f'moving cubes {sorted(set(cubes) ^ set(arrows))} lack their cube or arrow')
+    if not cubes:
+        return None
+    ids = sorted(cubes)
+    centres = np.array([cubes[i][0] for i in ids])
+    velocities = np.array([arrows[i][1] - arrows[i][0] for i in ids])
+    return MovingCubes(from_enu(k, centres), [cubes[i][1] for i in ids], from_enu(k, velocities), stamp)
+
+
+def subscribe_moving(node, k, log):
+    """node.moving: the newest MovingCubes of map/moving (None before the first, or when none move); a message
+    that cannot be used is logged (log: a diagnostics.Throttle) and the last good cubes stay."""
+    def receive(msg):
+        try:
+            node.moving = markers_to_moving(k, msg)
+        except ValueError as e:
+            log.error(f'map/moving refused, keeping the last moving cubes: {e}')
+    node.moving = None
+    node.create_subscription(MarkerArray, 'map/moving', receive, STREAM)
 
 
 def route_to_path(k, points, stamp, frame_id='map'):

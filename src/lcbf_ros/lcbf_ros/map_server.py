@@ -5,6 +5,9 @@ known map; only the cubes that have come within reveal_radius of the robot (from
 and the map is republished whenever that set grows.
 source pointcloud or occupancy_grid: cubes from a sensor's points or a grid (sensor_maps), republished
 every publish_period when they changed.
+Moving cubes (file and random sources): the map file's cubes with a velocity, and moving_count random ones
+(placed at the first odom, none within 2 m of the robot), bounce off the bounds and go out on map/moving
+every moving_period with their velocities (conversions.moving_to_markers).
 """
 import os
 
@@ -14,12 +17,14 @@ from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from lcbf_core import CubeWorld
-from lcbf_core.factory import world_from
+from lcbf_core.factory import MOVING_CLEAR, world_from
+from lcbf_core.maps import random_moving
+from lcbf_core.moving import joined
 
 from . import diagnostics
-from .conversions import from_enu, world_to_markers
+from .conversions import from_enu, moving_to_markers, world_to_markers
 from .node_params import declare, params_file_dir
-from .qos import LATCHED, NEWEST
+from .qos import LATCHED, NEWEST, STREAM
 from .sensor_maps import CloudMapper, GridMapper
 from .spin import spin_node
 
@@ -41,9 +46,14 @@ class MapServer(Node):
             cfg['map_file'] = os.path.join(params_file_dir(), cfg['map_file'])
         self.world = world_from(cfg)
         self.revealed = np.zeros(len(self.world), bool)
-        if self.params['reveal_radius'] > 0:
-            self.position = None
+        self.position = None
+        self.moving, self.moving_time, self.spawned = self.world.moving, None, False
+        if self.params['reveal_radius'] > 0 or self.params['moving_count']:
             self.create_subscription(Odometry, 'odom', self.on_odom, NEWEST)
+        if self.moving is not None or self.params['moving_count']:
+            self.moving_pub = self.create_publisher(MarkerArray, 'map/moving', STREAM)
+            self.create_timer(self.params['moving_period'], self.publish_moving)
+        if self.params['reveal_radius'] > 0:
             self.create_timer(self.params['publish_period'], self.reveal)
             self.publish(self.revealed)
         else:
@@ -67,6 +77,23 @@ class MapServer(Node):
     def on_odom(self, msg):
         p = msg.pose.pose.position
         self.position = from_enu(self.world.k, [p.x, p.y, p.z])[0]
+        if self.params['moving_count'] and not self.spawned and np.all(np.isfinite(self.position)):
+            self.spawned = True
+            self.moving = joined(self.moving, random_moving(
+                self.params['moving_count'], self.params['moving_speed'], self.params['moving_size'],
+                self.world.bounds, self.params['random_seed'], [self.position], MOVING_CLEAR))
+            self.get_logger().info(f'{len(self.moving)} moving cubes')
+
+    def publish_moving(self):
+        """The moving cubes where they are now, bouncing off the bounds, with their velocities."""
+        if self.moving is None:
+            return
+        clock = self.get_clock().now()
+        now = clock.nanoseconds * 1e-9
+        if self.moving_time is not None:
+            self.moving = self.moving.advanced(max(0.0, now - self.moving_time), self.world.bounds)
+        self.moving_time = now
+        self.moving_pub.publish(moving_to_markers(self.world.k, self.moving, clock.to_msg(), self.world.frame_id))
 
     def reveal(self):
         if self.position is None or not np.all(np.isfinite(self.position)):

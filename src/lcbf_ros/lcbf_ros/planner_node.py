@@ -18,7 +18,7 @@ from visualization_msgs.msg import MarkerArray
 from lcbf_core.factory import make_planner, model_from, walled
 
 from . import commands, diagnostics
-from .conversions import from_enu, odom_to_state, receive_map, route_to_path, yaw_of
+from .conversions import from_enu, odom_to_state, receive_map, route_to_path, subscribe_moving, yaw_of
 from .node_params import declare
 from .qos import GOAL, LATCHED, NEWEST
 from .spin import spin_node
@@ -44,6 +44,7 @@ class PlannerNode(Node):
         self.diag = diagnostics.Reporter(self)
         self.throttle = diagnostics.Throttle(self)
         self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED, raw=True)
+        subscribe_moving(self, self.k, self.throttle)
         self.create_subscription(Odometry, 'odom', self.on_odom, NEWEST)
         self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, GOAL)
         self.create_timer(self.params['command_period'], self.on_timer)
@@ -109,6 +110,7 @@ class PlannerNode(Node):
             return self.diag.report(diagnostics.WARN, 'no map yet')
         if self.x is None or not np.all(np.isfinite(self.x)):
             return self.diag.report(diagnostics.WARN, 'no valid state yet')
+        self.planner.set_moving(self.moving)
         cmd = self.planner.command(self.x, self.get_clock().now().nanoseconds * 1e-9)
         self.cmd_pub.publish(cmd.u, self.x_stamp, self.yaw)
         if cmd.replanned and self.planner.route is not None:

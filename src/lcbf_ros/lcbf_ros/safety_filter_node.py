@@ -30,13 +30,14 @@ from lcbf_core.factory import make_filter, model_and_clf, walled
 from lcbf_core.params import check_hold
 
 from . import commands, diagnostics
-from .conversions import odom_to_state, to_enu, yaw_of
+from .conversions import odom_to_state, subscribe_moving, to_enu, yaw_of
 from .map_worker import MapWorker
 from .node_params import declare
 from .qos import LATCHED, NEWEST, STREAM
 from .spin import spin_node
 
 MAX_PREDICTION = 0.5      # (s) the oldest odom stamp the delay compensation predicts from
+MOVING_STALE = 1.0        # (s) moving cubes older than this are flown on with a warning (map/moving is at 10 Hz)
 STATE_FIELDS = ['h', 'q_x', 'q_y', 'q_z', 'status_code', 'solve_time_ms', 'du_norm', 'n_candidates']
 STATUS_CODES = {'ok': 0, 'fallback_infeasible': 1, 'fallback_outside': 2, 'invalid_input': 3,
                 'stale_state': 4, 'no_map': 5, 'hold_limited': 6}
@@ -69,6 +70,7 @@ class SafetyFilterNode(Node):
         commands.subscribe(self, self.model, 'nominal', self.on_nominal, stamped, lambda: self.yaw)
         self.maps = MapWorker(self.model.k, self.throttle, self.prepare_map)
         self.create_subscription(MarkerArray, 'map/obstacles', self.maps.submit, LATCHED, raw=True)
+        subscribe_moving(self, self.model.k, self.throttle)
         self.period = self.params['switch_period']
         self.create_timer(self.period, self.on_timer)
 
@@ -145,6 +147,9 @@ class SafetyFilterNode(Node):
         timeout = commands.nominal_timeout(self.model, self.params['nominal_timeout'])
         nominal_fresh = self.nominal is not None and now - self.u_nom_time <= timeout
         u_nom = self.nominal.u if nominal_fresh else self.model.u_eq
+        if self.moving is not None and now - self.moving.stamp > MOVING_STALE:
+            self.throttle.warning(f'moving cubes {now - self.moving.stamp:.1f} s old: flying on their last velocities')
+        self.filter.set_moving(self.moving)
         t0 = time.perf_counter()
         out = self.filter.step(now, self.x, u_nom, stamp=self.measured_at(now))
         solve_ms = 1e3 * (time.perf_counter() - t0)

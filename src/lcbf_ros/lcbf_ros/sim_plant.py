@@ -2,7 +2,9 @@
 (1 ms), holding the last safe command (cmd/safe, or cmd_vel for a velocity model; hover before the
 first, and once it is older than cmd_timeout, as an autopilot's own command timeout), publishes odom
 at odom_rate and sim/collision (latched) against the cubes of map/obstacles inflated by the robot
-radius (or against map_file, the truth, when set).  ~/reset (std_srvs/Trigger) puts it back at the start.
+radius (or against map_file, the truth, when set), and against the moving cubes of map/moving, moved on
+from their stamp with their velocities (bouncing off the bounds).  ~/reset (std_srvs/Trigger) puts it back at
+the start.
 With a sensor, it publishes what a range sensor on the robot sees of the truth on points
 (PointCloud2 in base_link) at sensor_rate.
 
@@ -30,7 +32,7 @@ from lcbf_core.sensing import make_sensor
 from lcbf_core.sim import rk4_step
 
 from . import commands, diagnostics
-from .conversions import receive_map, rotation, state_to_odom, to_enu
+from .conversions import receive_map, rotation, state_to_odom, subscribe_moving, to_enu
 from .node_params import declare, params_file_dir
 from .pointcloud import points_to_cloud
 from .qos import CLOCK, LATCHED, STREAM
@@ -63,6 +65,7 @@ class SimPlant(Node):
             self.world = walled(load_map(path, self.model.k), self.params)
         else:
             self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED, raw=True)
+        subscribe_moving(self, self.model.k, self.throttle)
         self.sensor = None if self.params['sensor'] == 'none' else make_sensor(
             self.model.k, self.params['sensor'], self.params['sensor_range'], self.params['sensor_noise'],
             self.params['sensor_fov'])
@@ -127,10 +130,16 @@ class SimPlant(Node):
             if np.isfinite(self.u_time):
                 self.get_logger().warning(f"no command for over cmd_timeout ({self.params['cmd_timeout']} s): "
                                           'hover', throttle_duration_sec=1.0)
+        moving = self.moving
+        if moving is not None and self.world is not None and self.world.bounds is not None:
+            moving = moving.advanced(self.now().nanoseconds * 1e-9 - moving.stamp, self.world.bounds)
         for _ in range(steps):
             self.x = rk4_step(self.model, self.x, u, dt)
             if self.world is not None and not self.collided:
                 gap = self.world.distance(self.x[pos], max_range=1.0 + self.params['robot_radius'])[0]
+                if moving is not None:
+                    moving = moving.advanced(dt, self.world.bounds)
+                    gap = min(gap, moving.distance(self.x[pos])[0])
                 if gap <= self.params['robot_radius']:
                     self.collided = True
                     self.collision_pub.publish(Bool(data=True))
