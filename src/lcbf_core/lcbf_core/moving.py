@@ -15,10 +15,12 @@ class MovingCubes:
     """N cubes: centres (N, k) at time `stamp` (s), edge lengths (N,), velocities (N, k) in m/s."""
 
     def __init__(self, centers, sizes, velocities, stamp=0.0):
-        self.centers = np.asarray(centers, float).reshape(len(sizes), -1)
+        self.centers = np.atleast_2d(np.asarray(centers, float))
         self.sizes = np.asarray(sizes, float).reshape(-1)
         self.velocities = np.asarray(velocities, float).reshape(self.centers.shape)
         self.stamp = float(stamp)
+        if self.sizes.shape != (len(self.centers),):
+            raise ValueError(f'moving cubes: {len(self.centers)} centres but {self.sizes.size} sizes')
         if not (np.all(np.isfinite(self.centers)) and np.all(np.isfinite(self.velocities))
                 and np.all(np.isfinite(self.sizes))):
             raise ValueError('moving cubes: centres, sizes and velocities must be finite')

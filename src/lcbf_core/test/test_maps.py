@@ -83,3 +83,17 @@ def test_walls_key_makes_the_bounds_obstacles(tmp_path):
     assert grid.blocked[0, 10, 10] and not grid.blocked[1, 10, 10]
     with pytest.raises(MapError, match='walls: expected true or false'):
         load_map(write(tmp_path, dict(GOOD, walls='yes')))
+
+
+def test_a_cube_with_a_velocity_moves_and_is_not_in_the_static_world(tmp_path):
+    path = tmp_path / 'moving.yaml'
+    path.write_text(yaml.safe_dump({'bounds': {'min': [0, 0, 0], 'max': [10, 10, 10]},
+                                    'obstacles': [{'center': [5, 5, 5], 'size': 2.0},
+                                                  {'center': [2, 2, 2], 'size': 1.0, 'velocity': [0.5, 0, 0]}]}))
+    world = load_map(path)
+    assert len(world) == 1 and world.moving is not None and len(world.moving) == 1
+    np.testing.assert_allclose(world.moving.at(2.0), [[3.0, 2.0, 2.0]])
+    path.write_text(yaml.safe_dump({'bounds': {'min': [0, 0, 0], 'max': [10, 10, 10]},
+                                    'obstacles': [{'center': [2, 2, 2], 'size': 1.0, 'velocity': [0.5, 0]}]}))
+    with pytest.raises(MapError, match=r'obstacles\[0\].velocity'):
+        load_map(path)

@@ -6,9 +6,12 @@ import pytest
 from builtin_interfaces.msg import Time
 
 from lcbf_core import CubeWorld, models
+from lcbf_core.moving import MovingCubes
 from lcbf_ros.commands import input_to_msg, msg_to_input
 from lcbf_ros.conversions import (
+    markers_to_moving,
     markers_to_world,
+    moving_to_markers,
     odom_to_state,
     quaternion_from_rpy,
     rotation,
@@ -91,3 +94,25 @@ def test_odometry_orientation_is_normalised_or_refused():
     for w, v in ((0.0, 0.0), (math.nan, 0.0), (math.inf, 1.0)):
         q.w, q.x, q.y, q.z = w, v, v, v
         assert np.all(np.isnan(odom_to_state(model, msg)))
+
+
+@pytest.mark.parametrize('k', [2, 3])
+def test_moving_cubes_round_trip_and_malformed_ones_are_refused(k):
+    rng = np.random.default_rng(4)
+    cubes = MovingCubes(rng.uniform(0, 10, (4, k)), rng.uniform(0.5, 2, 4), rng.uniform(-1, 1, (4, k)))
+    msg = moving_to_markers(k, cubes, Time(sec=12, nanosec=500_000_000))
+    back = markers_to_moving(k, msg)
+    np.testing.assert_allclose(back.centers, cubes.centers)
+    np.testing.assert_allclose(back.velocities, cubes.velocities, atol=1e-12)
+    np.testing.assert_allclose(back.sizes, cubes.sizes)
+    assert back.stamp == 12.5
+    assert markers_to_moving(k, moving_to_markers(k, MovingCubes(np.zeros((0, k)), [], np.zeros((0, k))),
+                                                  Time())) is None
+    lost = moving_to_markers(k, cubes, Time())
+    del lost.markers[-1]                                   # the last cube's arrow
+    with pytest.raises(ValueError, match='lack their cube or arrow'):
+        markers_to_moving(k, lost)
+    bad = moving_to_markers(k, cubes, Time())
+    bad.markers[1].pose.position.x = math.nan
+    with pytest.raises(ValueError, match='finite'):
+        markers_to_moving(k, bad)
