@@ -106,7 +106,7 @@ class LyapunovCBFFilter:
         self.cache = DCache(world, self.M, self.b, self.eps, self.dq, float(robot_radius))
         if not (isinstance(moving_horizon, (int, float)) and math.isfinite(moving_horizon) and moving_horizon >= 0):
             raise ValueError(f'moving_horizon must be a non-negative finite number, got {moving_horizon!r}')
-        self.moving = None
+        self.moving, self._last_D = None, None
         self.moving_margin = MovingMargin(self.M, self.b, self.eps, float(robot_radius), moving_horizon)
         self._solve = make_solver(qp_solver, model.m)
         self.active = None          # lattice index (k,) of q_j
@@ -145,12 +145,16 @@ class LyapunovCBFFilter:
         self.moving = moving
 
     def _active_D(self, t):
-        """(D(q_j, t), dD/dt) of the active CBF: the static cache's, then the moving cubes' (docs/moving.md)."""
+        """(D(q_j, t), dD/dt) of the active CBF: the static cache's, then the moving cubes' (docs/moving.md).
+        The last answer is kept: a step asks for the same (q_j, t) in the switch and in (18)."""
         D = self.cache.at(self.active)
         if self.moving is None:
             return D, 0.0
-        D, rate = self.moving_margin(self.moving, self.active * self.dq, t, [D])
-        return float(D[0]), float(rate[0])
+        key = (tuple(self.active), t, self.moving, D)
+        if self._last_D is None or self._last_D[0] != key:
+            D, rate = self.moving_margin(self.moving, self.active * self.dq, t, [D])
+            self._last_D = key, (float(D[0]), float(rate[0]))
+        return self._last_D[1]
 
     def reset(self):
         """Forget the active CBF and the inputs sent (e.g. after the robot was moved); the next step switches."""
@@ -240,9 +244,10 @@ class LyapunovCBFFilter:
         inside = box.values < self.b
         # D for the whole box, not just the ellipsoid: fewer, larger batches as the box moves.
         D = self.cache.lookup(box.lo, box.hi)
-        if self.moving is not None:
-            q = (np.indices(D.shape).reshape(self.model.k, -1).T + box.lo) * self.dq
-            D = self.moving_margin(self.moving, q, t, D.reshape(-1))[0].reshape(D.shape)
+        if self.moving is not None:                   # only inside the level set: the candidates' D
+            D = D.copy()
+            q = (np.argwhere(inside) + box.lo) * self.dq
+            D[inside] = self.moving_margin(self.moving, q, t, D[inside], with_rate=False)[0]
         candidates = inside & (D > 0)
         self.n_candidates = int(np.count_nonzero(candidates))
         if self.n_candidates == 0:

@@ -5,6 +5,8 @@ The filter assumes each cube keeps its velocity until the next update (a tracker
 model); the simulated truth bounces them off the bounds.  Static cubes keep the D(q) cache; the moving
 ones, few, are evaluated at every step.
 """
+import math
+
 import numpy as np
 
 from .margin import BoxMargin
@@ -55,14 +57,15 @@ class MovingCubes:
         return np.linalg.norm(gap, axis=2).min(axis=1)
 
 
-# Below this weight exp(-m/b) a moving cube no longer counts: s(m) = b there (m > 9.2 b).
-NEGLIGIBLE = 1e-4
+# s(m) follows b (1 - exp(-m/b)) up to RAMP_FROM b, then rises linearly (same slope there) to b at
+# RAMP_TO b: continuous, below min(m, b), and a cube farther than that has s = b and costs nothing.
+RAMP_FROM, RAMP_TO = 3.0, 4.0
 
 
 class MovingMargin:
     """The moving cubes' part of D(q, t) and dD/dt (docs/moving.md): per cube s(m(c_i(t) - q)) - eps with
-    s(m) = b (1 - exp(-m / b)), which is below both m and b and, unlike min(b, m), smooth: the rate a cube
-    asks of the robot grows as it comes nearer instead of jumping in where m reaches b.  Each cube is
+    s(m) ~ b (1 - exp(-m / b)) (saturate), which is below both m and b and, unlike min(b, m), has no jump in
+    its slope where m reaches b: the rate a cube asks of the robot grows as it comes nearer.  Each cube is
     inflated by |v| horizon: where no input meets the condition, the robot eats into that buffer first."""
 
     def __init__(self, M, b, eps, robot_radius, horizon=0.0):
@@ -73,29 +76,43 @@ class MovingMargin:
             self.lam = min(self.lam, (1.0 - len(M) * self.margin.coupling) * float(np.diag(M).min()))
 
     def saturate(self, m):
-        """(s(m), ds/dm): s = b (1 - exp(-m/b)), and b where exp(-m/b) < NEGLIGIBLE."""
-        weight = np.exp(-np.asarray(m, float) / self.b)
-        counts = weight >= NEGLIGIBLE
-        return np.where(counts, self.b * (1.0 - weight), self.b), np.where(counts, weight, 0.0)
+        """(s(m), ds/dm): b (1 - exp(-m/b)) up to RAMP_FROM b, a line of slope exp(-RAMP_FROM) on to b at
+        RAMP_TO b, b beyond."""
+        u = np.asarray(m, float) / self.b
+        slope = math.exp(-RAMP_FROM)
+        curve = u <= RAMP_FROM
+        e = np.exp(-np.minimum(u, RAMP_FROM))
+        s = np.where(curve, 1.0 - e, np.minimum(1.0 - slope + slope * (u - RAMP_FROM), 1.0))
+        return self.b * s, np.where(curve, e, slope * (u < RAMP_TO))
 
-    def __call__(self, moving, q, t, below):
+    def __call__(self, moving, q, t, below, with_rate=True):
         """(D (K,), dD/dt (K,)) at lattice positions q (K, k) and time t, where the moving cubes bring D under
-        `below` (K,), the static D; elsewhere (below, 0).  A cube counts only where s(0.5 lam |gap|^2) <
+        `below` (K,), the static D; elsewhere (below, 0).  with_rate False: D only (rate stays 0), cheaper.  A cube counts only where s(0.5 lam |gap|^2) <
         below + eps: m >= that bound (dcache) and s is increasing, so the others cannot give the min."""
         q = np.atleast_2d(q)
         D, rate = np.array(below, float), np.zeros(len(q))
         if moving is None or not len(moving):
             return D, rate
-        delta = moving.at(t)[None] - q[:, None]                                   # (K, N, k)
+        centres = moving.at(t)
         half = moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(moving.velocities, axis=1)
+        # First the cubes near the points' bounding box at all (the same bound, box to box).
+        lo, hi = q.min(axis=0), q.max(axis=0)
+        box_gap = np.maximum(np.maximum(lo - centres, centres - hi) - half[:, None], 0.0)
+        near = self.saturate(0.5 * self.lam * np.einsum('nd,nd->n', box_gap, box_gap))[0] < D.max() + self.eps
+        if not near.any():
+            return D, rate
+        centres, half, velocities = centres[near], half[near], moving.velocities[near]
+        delta = centres[None] - q[:, None]                                          # (K, N, k)
         gap = cube_gaps(delta, half[None, :, None])
         lower = self.saturate(0.5 * self.lam * np.einsum('knd,knd->kn', gap, gap))[0]
         rows, cols = np.nonzero(lower < (D + self.eps)[:, None])
-        if len(rows):
+        if len(rows) and not with_rate:
+            np.minimum.at(D, rows, self.saturate(self.margin(delta[rows, cols], half[cols]))[0] - self.eps)
+        elif len(rows):
             m, grad = self.margin.with_gradient(delta[rows, cols], half[cols])
             s, slope = self.saturate(m)
             value = s - self.eps
-            d_dt = slope * np.einsum('pd,pd->p', grad, moving.velocities[cols])
+            d_dt = slope * np.einsum('pd,pd->p', grad, velocities[cols])
             order = np.lexsort((value, rows))                    # per point, its least value first
             rows, value, d_dt = rows[order], value[order], d_dt[order]
             first = np.r_[True, rows[1:] != rows[:-1]]

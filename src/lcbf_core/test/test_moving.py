@@ -31,9 +31,10 @@ def test_the_margin_gradient_is_its_central_difference(M):
 
 
 def saturated(m, b):
-    """s(m) = b (1 - exp(-m/b)), b where exp(-m/b) < 1e-4 (docs/moving.md), one value at a time."""
-    w = math.exp(-m / b)
-    return b * (1 - w) if w >= 1e-4 else b
+    """s(m) of docs/moving.md, one value at a time: b (1 - exp(-m/b)) to 3b, then a line to b at 4b."""
+    if m <= 3 * b:
+        return b * (1 - math.exp(-m / b))
+    return min(b, b * (1 - math.exp(-3)) + math.exp(-3) * (m - 3 * b))
 
 
 def brute_D(M, b, eps, r, cubes, q, t, below, horizon=0.0):
@@ -112,3 +113,12 @@ def test_a_moving_cube_is_avoided_with_the_true_h_above_zero(case):
     assert true_h >= -1e-3, true_h
     _, frozen_h = fly(case, frozen_cubes=True)       # the static filter, same updates: h < 0 on the way
     assert frozen_h < -0.01, frozen_h
+
+
+def test_the_saturation_is_continuous_below_the_cap_and_the_margin_and_its_slope_is_its_derivative():
+    mm = MovingMargin(np.eye(3), 1.5, 1e-3, 0.2)
+    m = np.linspace(0.0, 8.0, 8001)
+    s, ds = mm.saturate(m)
+    assert np.all(s <= np.minimum(m, 1.5) + 1e-15) and np.max(np.abs(np.diff(s))) < 2e-3
+    inner = (np.abs(m - 4.5) > 0.01) & (np.abs(m - 6.0) > 0.01)            # away from the ramp's ends
+    np.testing.assert_allclose(np.gradient(s, m)[inner][1:-1], ds[inner][1:-1], atol=1e-6)
