@@ -475,13 +475,13 @@ class NominalPlanner:
         the cubes as the route: the law toward it outruns neither the level set nor the route's clearance
         at a corner."""
         here = carrot = self.path.at(s)
-        points = [self.path.at(s + lead) for lead in self.CARROT_STEPS[1:]]
-        if self.moving is not None and len(self.moving):
-            near = self.moving.distance(np.array(points)) <= self.robot_radius + self.plan_clearance
-            points = points[:int(np.argmax(near))] if near.any() else points
-        for lead, point in zip(self.CARROT_STEPS[1:], points):
+        moving = self.moving if self.moving is not None and len(self.moving) else None
+        for lead in self.CARROT_STEPS[1:]:
+            point = self.path.at(s + lead)
             y = x - self.model.equilibrium(point)
             if 0.5 * y @ self.P @ y > self.carrot_level or not segment_free(self.grid, here, point, leaving=True):
+                break
+            if moving is not None and moving.distance(point[None])[0] <= self.robot_radius + self.plan_clearance:
                 break
             carrot = point
             if s + lead >= self.path.length:
