@@ -27,7 +27,7 @@ test: build
 	$(PY) -m pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 
 bench: build
-	$(PY) bench/bench_filter.py && $(PY) bench/bench_planner.py && $(PY) bench/bench_nodes.py && $(PY) bench/bench_sensing.py
+	rc=0; for b in filter planner nodes sensing; do $(PY) bench/bench_$$b.py || rc=1; done; exit $$rc
 
 soak: build
 	LCBF_SOAK_SECONDS=1800 $(PY) -m pytest test/test_soak.py -s -p no:cacheprovider --timeout 2400
