@@ -87,8 +87,9 @@ class MovingMargin:
 
     def __call__(self, moving, q, t, below, with_rate=True):
         """(D (K,), dD/dt (K,)) at lattice positions q (K, k) and time t, where the moving cubes bring D under
-        `below` (K,), the static D; elsewhere (below, 0).  with_rate False: D only (rate stays 0), cheaper.  A cube counts only where s(0.5 lam |gap|^2) <
-        below + eps: m >= that bound (dcache) and s is increasing, so the others cannot give the min."""
+        `below` (K,), the static D; elsewhere (below, 0).  with_rate False: D alone (rate stays 0).
+        A cube counts only where s(0.5 lam |gap|^2) < below + eps: m >= that bound (dcache) and s is
+        increasing, so the others cannot give the min."""
         q = np.atleast_2d(q)
         D, rate = np.array(below, float), np.zeros(len(q))
         if moving is None or not len(moving):
