@@ -10,6 +10,8 @@ import time
 
 import pytest
 
+from lcbf_ros.processes import remove_stale_shared_memory
+
 NODE = '''
 import sys, time
 import rclpy.node
@@ -56,6 +58,7 @@ def node_process(domain_id, build_s, shutdown_s, callback_s=0.0, teardown_s=0.0)
     finally:
         proc.kill()
         proc.wait()
+        remove_stale_shared_memory()      # a forced exit (os._exit) leaves the probe's Fast DDS files
 
 
 def wait_for_line(proc, line, timeout=20.0):
