@@ -11,6 +11,13 @@ def positive(name, value, error=ValueError) -> float:
     return float(value)
 
 
+def non_negative(name, value, error=ValueError) -> float:
+    """value as a float, or error(...) when it is not a non-negative finite number (a bool is not one)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise error(f'{name} must be a non-negative finite number, got {value!r}')
+    return float(value)
+
+
 def read_yaml(path, what, error=ValueError):
     """The YAML document in file `path` (None when empty); error(...) naming the file when it cannot be
     read or parsed.  what: what the file is ('map', 'config'), for the message."""

@@ -46,11 +46,7 @@ class DCache:
         self.margin = BoxMargin(M)
         self.b, self.eps, self.dq, self.robot_radius = float(b), float(eps), float(dq), float(robot_radius)
         self.k = M.shape[0]
-        # m(dq) >= 0.5 lam |gap|^2 for the exact margin (lam = lambda_min(M)) and for the closed form of a
-        # diagonal M (lam = its scaled least diagonal entry): cubes farther than reach have m >= b.
-        self.lam = float(np.linalg.eigvalsh(M)[0])
-        if self.margin.is_diagonal:
-            self.lam = min(self.lam, (1.0 - self.k * self.margin.coupling) * float(np.diag(M).min()))
+        self.lam = self.margin.lam              # cubes farther than reach have m >= b
         self.reach = float(np.sqrt(2.0 * self.b / self.lam))
         self.max_chunks = max_chunks
         self._chunks = OrderedDict()

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import clf
-from .checks import positive
+from .checks import non_negative, positive
 from .dcache import DCache
 from .estimator import StateEstimator
 from .lattice import Lattice
@@ -86,9 +86,7 @@ class LyapunovCBFFilter:
         if enforce_over_hold and self.gamma * self.switch_period >= 1.0:
             raise ValueError(f'enforce_over_hold needs gamma * switch_period < 1, got {gamma} * {switch_period}')
         self.enforce_over_hold = bool(enforce_over_hold)
-        if not (isinstance(noise_margin, (int, float)) and math.isfinite(noise_margin) and noise_margin >= 0):
-            raise ValueError(f'noise_margin must be a non-negative finite number, got {noise_margin!r}')
-        self.noise_margin = float(noise_margin)
+        self.noise_margin = non_negative('noise_margin', noise_margin)
         self.estimator = StateEstimator(model, compensate_delay, measurement_weight, track_error=noise_margin > 0)
         P = np.asarray(P, dtype=float)
         if P.shape != (model.n, model.n):
@@ -104,10 +102,9 @@ class LyapunovCBFFilter:
         self.K_lqr = clf.lqr_gain(model, self.P, R)
         self.lattice = Lattice(self.P, self.T, self.b, self.dq)
         self.cache = DCache(world, self.M, self.b, self.eps, self.dq, float(robot_radius))
-        if not (isinstance(moving_horizon, (int, float)) and math.isfinite(moving_horizon) and moving_horizon >= 0):
-            raise ValueError(f'moving_horizon must be a non-negative finite number, got {moving_horizon!r}')
         self.moving, self._last_D = None, None
-        self.moving_margin = MovingMargin(self.M, self.b, self.eps, float(robot_radius), moving_horizon)
+        self.moving_margin = MovingMargin(self.M, self.b, self.eps, float(robot_radius),
+                                          non_negative('moving_horizon', moving_horizon))
         self._solve = make_solver(qp_solver, model.m)
         self.active = None          # lattice index (k,) of q_j
         self.last_switch = None

@@ -47,6 +47,11 @@ class BoxMargin:
             upper.append([p == 2 for p in pattern])
         self._maps = np.array(maps)                  # (S, k, k): z = A_s c_s
         self._upper = np.array(upper)                # (S, k): which bound c_s takes
+        # m(dq) >= 0.5 lam |gap|^2: lam = lambda_min(M) for the exact margin, and for the closed form of a
+        # diagonal M no more than its scaled least diagonal entry.  It bounds which cubes can matter.
+        self.lam = float(np.linalg.eigvalsh(self.M)[0])
+        if self.is_diagonal:
+            self.lam = min(self.lam, (1.0 - self.k * self.coupling) * float(np.diag(self.M).min()))
 
     def __call__(self, delta_q, half_width):
         """m(dq) (K,) for dq (K, k) and half_width float or (K,)."""

@@ -71,9 +71,7 @@ class MovingMargin:
     def __init__(self, M, b, eps, robot_radius, horizon=0.0):
         self.margin = BoxMargin(M)
         self.b, self.eps, self.robot_radius, self.horizon = float(b), float(eps), float(robot_radius), float(horizon)
-        self.lam = float(np.linalg.eigvalsh(M)[0])
-        if self.margin.is_diagonal:
-            self.lam = min(self.lam, (1.0 - len(M) * self.margin.coupling) * float(np.diag(M).min()))
+        self.lam = self.margin.lam
 
     def saturate(self, m):
         """(s(m), ds/dm): b (1 - exp(-m/b)) up to RAMP_FROM b, a line of slope exp(-RAMP_FROM) on to b at
