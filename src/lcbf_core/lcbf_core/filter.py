@@ -26,6 +26,7 @@ PREFETCH = 1.0               # m around the state whose D(q) a map update comput
 
 OK = 'ok'
 HOLD_LIMITED = 'hold_limited'
+MOVING_INFEASIBLE = 'moving_infeasible'
 FALLBACK_INFEASIBLE = 'fallback_infeasible'
 FALLBACK_OUTSIDE = 'fallback_outside'
 INVALID_INPUT = 'invalid_input'
@@ -37,10 +38,11 @@ class FilterOutput:
 
     u (m,) the safe input; h = h_j(x) of the active CBF; q (k,) the active lattice point;
     status one of 'ok', 'hold_limited' ((18) can be met, the condition over the hold cannot: the LQR law),
+    'moving_infeasible' (no input meets the moving cubes' condition: u meets the static cubes' alone),
     'fallback_infeasible', 'fallback_outside', 'invalid_input';
     n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 at the last switch;
     switched: whether this step re-selected q; constraint_residual: Lf h + Lg h u + gamma h
-    (>= 0 when the CBF condition holds).
+    (>= 0 when the CBF condition holds; nan when no input meets it).
     """
 
     u: np.ndarray
@@ -192,6 +194,23 @@ class LyapunovCBFFilter:
                 return self._fallback(x, t, FALLBACK_OUTSIDE, switched)
         q = self.active * self.dq
         D, D_rate = self._active_D(t)
+        found = self._enforce(x, q, u_nom, D, D_rate, lambda: self._active_D(t + self.switch_period)[0])
+        D_static = self.cache.at(self.active)
+        if found is None and (D, D_rate) != (D_static, 0.0):
+            # No input meets the moving cubes' condition: keep the static cubes' (the paper's guarantee) and let
+            # the nominal, which the planner routes out of the cubes' way, flee (docs/moving.md).
+            found = self._enforce(x, q, u_nom, D_static, 0.0, lambda: D_static)
+            if found is not None:
+                found = found[0], math.nan, MOVING_INFEASIBLE
+        if found is None:
+            return self._fallback(x, t, FALLBACK_INFEASIBLE, switched)
+        u, residual, status = found
+        return self._output(u, D - self.lattice.V_at(x, q), status, switched, residual)
+
+    def _enforce(self, x, q, u_nom, D, D_rate, D_next):
+        """(u, (18)'s residual, status) of (18) for h = D - V(x - Tq) (10) with dD/dt = D_rate, and of the hold with
+        D_next() one switch period ahead; None when (18) or the hold leaves no input ('hold_limited' is the LQR
+        law)."""
         h = D - self.lattice.V_at(x, q)                                    # (10)
         Py = self.P @ (x - self.T @ q)
         Lf = D_rate - float(Py @ self.model.f(x))                          # dD/dt: moving cubes (docs/moving.md)
@@ -201,20 +220,22 @@ class LyapunovCBFFilter:
         beta = -self.gamma * h_robust - Lf
         u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)   # (18)
         if not feasible:
-            return self._fallback(x, t, FALLBACK_INFEASIBLE, switched)
+            return None
         status = OK
         if self.enforce_over_hold:
-            u, status = self._hold(t, x, q, h, h - h_robust, u_nom, a, beta, u)
-        return self._output(u, h, status, switched, float(a @ u + Lf + self.gamma * h))  # (18)'s own residual
+            u, status = self._hold(x, q, h, h - h_robust, u_nom, a, beta, u, D_next)
+        if status == HOLD_LIMITED and D_rate != 0.0:
+            return None
+        return u, float(a @ u + Lf + self.gamma * h), status               # (18)'s own residual
 
-    def _hold(self, t, x, q, h, margin, u_nom, a, beta, u):
+    def _hold(self, x, q, h, margin, u_nom, a, beta, u, D_next):
         """Keep h_j - margin >= (1 - gamma dt) (h - margin) at the model's state one switch period ahead under
         the held u, the integrated form of (18) (docs/safety.md), by tightening (18): along the hold
         d h_j / d(a'u) is dt to first order, so a deficit e asks for a'u larger by e / dt.  Returns (u, 'ok');
         when no input in the box meets it, or HOLD_ITERATIONS tries do not, (the CLF's LQR law toward q_j,
         clipped, 'hold_limited'): the fallback of an infeasible (18), which makes V fall and so h rise (App. A)."""
         dt = self.switch_period
-        D = self._active_D(t + dt)[0] - margin
+        D = D_next() - margin
         target = (1.0 - self.gamma * dt) * (h - margin)
         for tries in range(HOLD_ITERATIONS + 1):
             deficit = target - (D - self.lattice.V_at(rk4_step(self.model, x, u, dt), q))

@@ -48,6 +48,30 @@ class MovingCubes:
         out.__dict__.update(self.__dict__, centers=c, velocities=v, stamp=self.stamp + dt)
         return out
 
+    def swept(self, points, start, end, inflation=0.0):
+        """Whether each point (P, k) lies within a cube grown by `inflation` on every side at some time in
+        [stamp + start, stamp + end] (scalars, or one window (P,) per point) under constant velocity: per axis,
+        the times |p - c - v tau| <= r form an interval; the point is swept when they and the window meet."""
+        p = np.atleast_2d(points)[:, None, :] - self.centers[None]                  # (P, N, k)
+        r = np.broadcast_to((self.sizes / 2 + inflation)[None, :, None], p.shape)
+        v = np.broadcast_to(self.velocities[None], p.shape)
+        inside = np.abs(p) <= r
+        still = v == 0
+        with np.errstate(divide='ignore', invalid='ignore'):
+            a, b = (p - r) / np.where(still, 1.0, v), (p + r) / np.where(still, 1.0, v)
+        enter = np.where(still, np.where(inside, -np.inf, np.inf), np.minimum(a, b)).max(axis=2)
+        leave = np.where(still, np.where(inside, np.inf, -np.inf), np.maximum(a, b)).min(axis=2)
+        start, end = (np.reshape(np.asarray(w, float), (-1, 1)) for w in (start, end))
+        return (np.maximum(enter, start) <= np.minimum(leave, end)).any(axis=1)
+
+    def subset(self, index):
+        """The cubes picked by `index` (a mask or indices)."""
+        return MovingCubes(self.centers[index], self.sizes[index], self.velocities[index], self.stamp)
+
+    def still(self):
+        """The cubes where they are now, with no velocity: what a planner that ignores it knows."""
+        return MovingCubes(self.centers, self.sizes, np.zeros_like(self.velocities), self.stamp)
+
     def distance(self, points, t=None):
         """Euclidean distance (P,) from each point (P, k) to the nearest cube at time t (default stamp)."""
         if not len(self):

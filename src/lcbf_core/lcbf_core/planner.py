@@ -64,8 +64,9 @@ class OccupancyGrid:
     def centre(self, cell):
         return self.origin + (np.asarray(cell, float) + 0.5) * self.cell
 
-    def nearest_free(self, cell):
-        """The free cell nearest `cell` by breadth-first search, or None if all are blocked."""
+    def nearest_free(self, cell, passable=None):
+        """The free cell nearest `cell` by breadth-first search, or None if all are blocked.
+        passable (shape): the search goes only through these cells (default all)."""
         if not self.blocked[cell]:
             return cell
         seen, frontier = {cell}, [cell]
@@ -73,7 +74,7 @@ class OccupancyGrid:
             nxt = []
             for c in frontier:
                 for n in self.neighbours(c):
-                    if n not in seen:
+                    if n not in seen and (passable is None or passable[n]):
                         if not self.blocked[n]:
                             return n
                         seen.add(n)
@@ -88,6 +89,42 @@ class OccupancyGrid:
                 v = cell[axis] + step
                 if 0 <= v < self.shape[axis]:
                     yield cell[:axis] + (v,) + cell[axis + 1:]
+
+
+def with_blocked(grid, blocked):
+    """A copy of `grid` with the cells of the mask `blocked` (grid.shape) blocked as well."""
+    out = OccupancyGrid.__new__(OccupancyGrid)
+    out.__dict__.update(grid.__dict__)
+    out.blocked = grid.blocked | blocked
+    return out
+
+
+def arrival(distance, speeds, horizon):
+    """(earliest, latest) times (s) a robot flying between speeds = (slow, fast) m/s reaches points `distance` m
+    away, the latest cut at `horizon`."""
+    distance = np.asarray(distance, float)
+    return distance / speeds[1], np.minimum(distance / speeds[0], horizon)
+
+
+def swept_cells(grid, moving, position, speeds, duration, inflation):
+    """Mask (grid.shape) of the cells whose centres a moving cube, grown by `inflation`, sweeps while a robot
+    at `position` could get there (arrival; moving.MovingCubes.swept), within `duration` s; tested over each
+    cube's bounding box of its sweep only."""
+    mask = np.zeros(grid.shape, bool)
+    for i in range(len(moving)):
+        c, v, r = moving.centers[i], moving.velocities[i], moving.sizes[i] / 2 + inflation
+        lo = np.minimum(c, c + v * duration) - r
+        hi = np.maximum(c, c + v * duration) + r
+        lo = np.maximum(np.ceil((lo - grid.origin) / grid.cell - 0.5), 0).astype(int)
+        hi = np.minimum(np.floor((hi - grid.origin) / grid.cell - 0.5), np.array(grid.shape) - 1).astype(int)
+        if np.any(hi < lo):
+            continue
+        index = tuple(slice(a, b + 1) for a, b in zip(lo, hi))
+        centres = grid.origin + (np.indices(tuple(hi - lo + 1)).reshape(len(lo), -1).T + lo + 0.5) * grid.cell
+        window = arrival(np.linalg.norm(centres - position, axis=1), speeds, duration)
+        hit = moving.subset([i]).swept(centres, *window, inflation)
+        mask[index] |= hit.reshape(tuple(hi - lo + 1))
+    return mask
 
 
 def walk_back(parent, cell):
@@ -273,6 +310,10 @@ class NominalPlanner:
     CARROT_STEPS = np.linspace(0.0, 6.0, 31)      # leads (m) tried for the carrot, nearest first
     ASTAR_WEIGHT = 1.2             # routes within 20% of the shortest before the shortcut, in a tenth the time
     AVOID_AHEAD = (0.5, 2.0)       # a stall blocks the route from this far ahead of the robot to this far (m)
+    SWEEP_TIME = 3.0               # s: routes go around where the moving cubes go in this time (docs/moving.md)
+    SWEEP_CHECK = 2.0              # s: a route is replanned when a cube goes within this time where it is
+    SWEEP_AHEAD = 5.0              # m of the route ahead of the robot so checked
+    ARRIVAL_SPEEDS = (0.5, 1.5)    # m/s: a place d m away is reached between d / 1.5 and d / 0.5 s from now
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
                  goal_tolerance=0.5, approach_radius=2.0, seed=0, nominal='path_following', carrot_level=5.0,
@@ -319,10 +360,12 @@ class NominalPlanner:
         return True
 
     def set_moving(self, moving):
-        """Moving cubes (moving.MovingCubes, or None): the carrot stops short of the first one within the
-        plan clearance of the route ahead, so the nominal waits for a crossing cube instead of pushing
-        the filter into it.  The route itself is planned on the static cubes."""
-        self.moving = moving
+        """Moving cubes (moving.MovingCubes, or None) from now on.  Routes go around where they go within
+        SWEEP_TIME (the robot first leaves that strip if it is in one), when some route does (else through);
+        the route is replanned when a cube will cross its SWEEP_AHEAD m ahead within SWEEP_CHECK (shorter:
+        a route just planned is not replanned at once); and the carrot stops short of a cube near the route."""
+        self.moving = moving if moving is not None and len(moving) else None
+        self._sweep_due = self.moving is not None
 
     def set_goal(self, goal):
         self.goal = np.asarray(goal, float)
@@ -331,6 +374,7 @@ class NominalPlanner:
     def _forget_route(self):
         self.route = self.route_points = self.path = None
         self._retry_in, self._stalls, self._avoid, self._stuck = 0, 0, [], False
+        self._dodge_in, self._sweep_due, self._clear_from = 0, self.moving is not None, 0.0
         self._best_s = self._best_t = None
 
     def clearances(self):
@@ -356,28 +400,52 @@ class NominalPlanner:
         return cell
 
     def plan(self, position):
-        """Route from `position` to the goal at the largest clearance that has one; False when none has."""
+        """Route from `position` to the goal at the largest clearance that has one, around the moving cubes'
+        sweeps if one does; False when none has."""
         self.route = self.route_points = self.path = self.clearance_used = None
-        if self._search(0.0, position) is None:         # none at 0: none at any clearance
-            return False
-        for clearance in self.clearances():
-            found = self._search(clearance, position)
-            if found is not None:
-                grid, path = found
-                self.route, self.grid, self.clearance_used = path, grid, clearance
-                self.route_points = np.array([grid.centre(c) for c in path])
-                if self.nominal == 'path_following':
-                    self.route_points = shortcut(grid, np.vstack([position, self.route_points[1:-1], self.goal]))
-                self.path = Route(self.route_points)
-                return True
+        for dodge in ((True, False) if self.moving is not None else (False,)):
+            if self._search(0.0, position, dodge) is None:         # none at 0: none at any clearance
+                if dodge:
+                    self._dodge_in = self.RETRY_CALLS             # through the sweeps, not around, for a while
+                continue
+            for clearance in self.clearances():
+                found = self._search(clearance, position, dodge)
+                if found is not None:
+                    grid, path = found
+                    self.route, self.grid, self.clearance_used = path, grid, clearance
+                    self.route_points = np.array([grid.centre(c) for c in path])
+                    if self.nominal == 'path_following':
+                        self.route_points = shortcut(grid, np.vstack([position, self.route_points[1:-1], self.goal]))
+                    self.path = Route(self.route_points)
+                    self._clear_from = self._first_free(grid) if dodge else 0.0
+                    return True
         return False
 
-    def _search(self, clearance, position):
-        """(grid, cell path) of the A* search at `clearance` (avoiding where the robot stalled), or None."""
+    def _first_free(self, grid):
+        """The arc length at which the route leaves the blocked cells it starts in (a sweep the robot is in)."""
+        s = np.arange(0.0, self.path.length, grid.cell / 4)
+        points = np.array([self.path.at(v) for v in s])
+        free = ~grid.blocked[tuple(np.array([grid.cell_of(p) for p in points]).T)]
+        return float(s[np.argmax(free)]) if free.any() else self.path.length
+
+    def _search(self, clearance, position, dodge=False):
+        """(grid, cell path) of the A* search at `clearance` (avoiding where the robot stalled and, dodge, the
+        moving cubes' sweeps), or None."""
         grid = self._grid(clearance)
         if self._avoid:
             grid = self._with_avoided(grid)
-        start, goal = self._free_cell_near(grid, position), self._free_cell_near(grid, self.goal)
+        start = None
+        if dodge:
+            static, inflation = grid, self.robot_radius + clearance
+            grid = with_blocked(grid, swept_cells(grid, self.moving, position, self.ARRIVAL_SPEEDS, self.SWEEP_TIME,
+                                                  inflation))
+            cell = grid.nearest_free(grid.cell_of(position), passable=~static.blocked)    # out of a sweep
+            reach = 1.5 * grid.cell * math.sqrt(len(position)) + inflation + float(self.moving.sizes.max()) / 2
+            if cell is not None and np.linalg.norm(grid.centre(cell) - position) <= reach:
+                start = cell
+        else:
+            start = self._free_cell_near(grid, position)
+        goal = self._free_cell_near(grid, self.goal)
         if start is None or goal is None:
             return None
         if self.nominal == 'path_following':
@@ -388,14 +456,11 @@ class NominalPlanner:
 
     def _with_avoided(self, grid):
         """A copy of `grid` with the places the robot stalled at blocked."""
-        out = OccupancyGrid.__new__(OccupancyGrid)
-        out.__dict__.update(grid.__dict__)
-        out.blocked = grid.blocked.copy()
         centres = grid.origin + (np.indices(grid.shape).reshape(len(grid.shape), -1).T + 0.5) * grid.cell
+        blocked = np.zeros(grid.shape, bool)
         for point, radius in self._avoid:
-            near = np.linalg.norm(centres - point, axis=1) <= radius
-            out.blocked.reshape(-1)[near] = True
-        return out
+            blocked.reshape(-1)[np.linalg.norm(centres - point, axis=1) <= radius] = True
+        return with_blocked(grid, blocked)
 
     def hold(self, x, q):
         """LQR hold of state x at position q, clipped to the input box."""
@@ -414,7 +479,8 @@ class NominalPlanner:
             return NominalCommand(self.hold(x, p), 'stuck', False)
         replanned = False
         where = None if self.route is None else self.path.project(p)       # (arc length, distance), once a call
-        if where is None or self._off_route(p, where[1]) > self.replan_distance or self._stalled(where[0], t):
+        if where is None or self._off_route(p, where[1]) > self.replan_distance or self._stalled(where[0], t) \
+                or self._swept_ahead(p, where[0]):
             if self._stuck:
                 return NominalCommand(self.hold(x, p), 'stuck', True)
             if self._retry_in > 0:               # a search just failed: do not repeat it every call
@@ -432,6 +498,22 @@ class NominalPlanner:
         if self.nominal == 'bang_bang':
             return NominalCommand(self._bang_bang(p), 'following', replanned)
         return NominalCommand(self.hold(x, self._carrot(x, where[0])), 'following', replanned)
+
+    def _swept_ahead(self, p, s):
+        """Whether a moving cube goes within SWEEP_CHECK where the route is, SWEEP_AHEAD m ahead of s (or of
+        where it leaves the sweep the robot was in when it was planned: the robot is on its way out): checked
+        once per set_moving, and not for RETRY_CALLS calls after the sweeps blocked every route."""
+        if self._dodge_in > 0:
+            self._dodge_in -= 1
+            return False
+        if not self._sweep_due:
+            return False
+        self._sweep_due = False
+        s = max(s, self._clear_from)
+        ahead = np.array([self.path.at(s + d) for d in np.arange(0.0, self.SWEEP_AHEAD, self.grid_cell / 4)])
+        swept = swept_cells(self.grid, self.moving, p, self.ARRIVAL_SPEEDS, self.SWEEP_CHECK,
+                            self.robot_radius + self.clearance_used)
+        return bool(swept[tuple(np.array([self.grid.cell_of(a) for a in ahead]).T)].any())
 
     def _off_route(self, p, distance):
         """How far p is from the route: from its nearest point for the bang-bang's cell route (as the
@@ -475,13 +557,16 @@ class NominalPlanner:
         the cubes as the route: the law toward it outruns neither the level set nor the route's clearance
         at a corner."""
         here = carrot = self.path.at(s)
-        moving = self.moving if self.moving is not None and len(self.moving) else None
+        escaping = s < self._clear_from
         for lead in self.CARROT_STEPS[1:]:
+            if escaping and s + lead > self._clear_from:         # out of the sweep first, the way it was planned
+                break
             point = self.path.at(s + lead)
             y = x - self.model.equilibrium(point)
             if 0.5 * y @ self.P @ y > self.carrot_level or not segment_free(self.grid, here, point, leaving=True):
                 break
-            if moving is not None and moving.distance(point[None])[0] <= self.robot_radius + self.plan_clearance:
+            if self.moving is not None and not escaping and \
+                    self.moving.distance(point[None])[0] <= self.robot_radius + self.plan_clearance:
                 break
             carrot = point
             if s + lead >= self.path.length:

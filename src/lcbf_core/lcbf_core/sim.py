@@ -6,9 +6,11 @@ import numpy as np
 
 from .moving import frozen
 
-# A collision after the filter found no input meeting its condition (fallback_infeasible, hold_limited)
+# A collision after the filter found no input meeting its condition (fallback_infeasible, hold_limited,
+# moving_infeasible)
 # within this long counts as boxed in: a moving cube the input box could not outrun.
 BOXED_IN_WINDOW = 0.5
+BOXED_IN_STATUSES = ('fallback_infeasible', 'hold_limited', 'moving_infeasible')
 
 
 def rk4_step(model, x, u, dt):
@@ -49,7 +51,7 @@ class ScenarioResult:
         if not self.collided or not len(self.t):
             return False
         recent = self.t >= self.t[-1] - BOXED_IN_WINDOW
-        return bool(np.any(np.isin(np.array(self.status)[recent], ('fallback_infeasible', 'hold_limited'))))
+        return bool(np.any(np.isin(np.array(self.status)[recent], BOXED_IN_STATUSES)))
 
     def summary(self):
         statuses = np.array(self.status)
@@ -117,9 +119,10 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
             next_update = t + moving.update_period
             if moving.frozen:
                 safety.set_world(frozen(known, cubes))
+                planner.set_moving(cubes.still())
             else:
                 safety.set_moving(cubes)
-            planner.set_moving(cubes)
+                planner.set_moving(cubes)
         measured = history[0] + rng.normal(size=model.n) * noise if noise > 0 else history[0]
         u_nom = planner.command(measured, t).u
         t0 = time.perf_counter()

@@ -122,3 +122,30 @@ def test_the_saturation_is_continuous_below_the_cap_and_the_margin_and_its_slope
     assert np.all(s <= np.minimum(m, 1.5) + 1e-15) and np.max(np.abs(np.diff(s))) < 2e-3
     inner = (np.abs(m - 4.5) > 0.01) & (np.abs(m - 6.0) > 0.01)            # away from the ramp's ends
     np.testing.assert_allclose(np.gradient(s, m)[inner][1:-1], ds[inner][1:-1], atol=1e-6)
+
+
+@pytest.mark.parametrize('k', [2, 3])
+def test_the_sweep_is_the_union_of_the_cubes_over_each_points_time_window(k):
+    rng = np.random.default_rng(k)
+    velocities = rng.uniform(-1.0, 1.0, (6, k))
+    velocities[0] = 0.0                                   # a still cube, and one still along an axis
+    velocities[1, 0] = 0.0
+    cubes = MovingCubes(rng.uniform(0.0, 6.0, (6, k)), rng.uniform(0.3, 1.2, 6), velocities, stamp=2.0)
+    points = rng.uniform(-1.0, 7.0, (4000, k))
+    start = rng.uniform(0.0, 1.0, len(points))
+    end = start + rng.uniform(0.0, 2.0, len(points))
+    swept = cubes.swept(points, start, end, inflation=0.2)
+    taus = np.linspace(0.0, 3.0, 1501)
+
+    def sampled(grow):            # at any sampled time in the point's window, within the grown cube (Chebyshev)
+        centres = cubes.centers[None] + taus[:, None, None] * cubes.velocities[None]        # (T, N, k)
+        reach = (cubes.sizes / 2 + 0.2)[None, :] + grow
+        inside = np.abs(points[:, None, None, :] - centres[None]).max(axis=3) <= reach[None]
+        in_window = (taus[None] >= start[:, None]) & (taus[None] <= end[:, None])
+        return (inside.any(axis=2) & in_window).any(axis=1)
+
+    step = np.abs(cubes.velocities).max() * (taus[1] - taus[0])
+    assert np.all(swept[sampled(0.0)])                    # every sampled hit is swept
+    assert np.all(sampled(step + 1e-9)[swept])            # and every swept point is one, within a time step
+    assert 0.01 < swept.mean() < 0.95
+    np.testing.assert_array_equal(cubes.swept(points, 0.0, 2.5), cubes.swept(points, np.zeros(4000), 2.5))

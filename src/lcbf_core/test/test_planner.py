@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from lcbf_core import CubeWorld, models
-from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, astar
+from lcbf_core.moving import MovingCubes
+from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, arrival, astar
 
 
 def bfs_length(blocked, start, goal):
@@ -275,3 +276,39 @@ def test_no_progress_replans_around_the_place_then_reports_stuck():
     for i, t in enumerate(np.arange(0.0, 12.0, 0.1)):
         cmd = moving.command(uav.equilibrium([2 + 0.1 * i, 10, 10]), t)       # 1 m/s along the route
         assert cmd.status == 'following' and (not cmd.replanned or t == 0.0)
+
+
+def swept_on_the_way(planner, cubes, start=0.0):
+    """Whether `cubes` are, at the robot's earliest to latest arrival, on the planner's route from arc length start."""
+    s = np.arange(start, planner.path.length, 0.05)
+    window = arrival(s, planner.ARRIVAL_SPEEDS, planner.SWEEP_TIME)
+    return cubes.swept(np.array([planner.path.at(v) for v in s]), *window, 0.2).any()
+
+
+def test_a_route_goes_around_where_a_moving_cube_will_be_and_leaves_its_way_first():
+    planar = models.get('planar_two_rotor')
+    world = CubeWorld(np.zeros((0, 2)), np.zeros(0), bounds=([0, 0], [20, 10]))
+    planner = NominalPlanner(planar, world, plan_clearance=0.3)
+    planner.set_goal([17, 5])
+    x = planar.equilibrium([3, 5])
+    assert planner.command(x, 0.0).replanned
+    head_on = MovingCubes([[6.0, 5.0]], [1.0], [[-1.0, 0.0]])
+    planner.set_moving(head_on.still())            # frozen where it is: the route meets it on the way
+    assert planner.command(x, 0.1).replanned
+    assert swept_on_the_way(planner, head_on)
+    planner.set_moving(head_on)
+    assert planner.command(x, 0.2).replanned       # it will cross the route: around where it will be
+    assert not swept_on_the_way(planner, head_on)
+    assert not planner.command(x, 0.3).replanned   # the same cube a moment later: no replan
+    planner.set_moving(head_on)
+    assert not planner.command(x, 0.4).replanned
+    chasing = MovingCubes([[1.0, 5.0]], [1.0], [[0.5, 0.0]])      # slower than the robot: no detour
+    planner.set_goal([17, 5])
+    planner.set_moving(chasing)
+    assert planner.command(x, 0.5).replanned and planner.path.length == pytest.approx(14.0)
+    in_its_way = MovingCubes([[3.9, 5.0]], [1.0], [[-1.0, 0.0]])  # the robot is in the grown cube already
+    planner.set_moving(in_its_way)
+    assert planner.command(x, 0.6).replanned
+    assert planner._clear_from > 0.0
+    assert np.linalg.norm(planner.path.at(planner._clear_from) - [3, 5]) <= 1.5      # out of it, near by
+    assert not swept_on_the_way(planner, in_its_way, planner._clear_from)
