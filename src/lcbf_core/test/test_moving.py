@@ -81,38 +81,49 @@ def test_cubes_bounce_off_the_bounds():
 
 
 CASES = {   # start, goal, cube centre, velocity: a cube that crosses the route as the robot gets there, one
-            # that chases it from 2 m behind (faster ones leave no input that meets (18) with time)
+            # that chases it from 2 m behind
     'crossing': ([2.5, 5.0, 5.0], [12.5, 5.0, 5.0], [7.0, 7.5, 5.1], [0.0, -0.5, 0.0]),
     'chasing': ([3.0, 5.0, 5.0], [12.5, 5.0, 5.0], [1.0, 5.0, 5.0], [0.6, 0.0, 0.0]),
 }
 
 
 def fly(case, frozen_cubes):
-    """(filter, result, the true h of each step's active CBF): h by brute force over the cube where it truly
-    was then (it does not bounce within these flights)."""
+    """(result, deficits): per step that met the moving cubes' condition (status 'ok', the same q_j at the next
+    step), how far h_j, by brute force over the cube where it truly was and with the filter's inflation, fell
+    below the hold's bound (1 - gamma dt) h_j by the next step (positive: the condition failed).  The cube
+    does not bounce within these flights; the map has no static cube, so D(q) = b - eps without it."""
     config = load_config('config/uav3d_moving.yaml')
     world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=(np.zeros(3), np.full(3, 14.0)))
     start, goal, centre, velocity = (np.array(v, float) for v in CASES[case])
     cubes = MovingCubes([centre], [1.0], [velocity])
     filt, planner = make_filter(config, world), make_planner(config, world, seed=0)
     planner.set_goal(goal)
+    dt = filt.switch_period
     result = run_scenario(planner.model, world, filt, planner, start, goal, 20.0,
-                          moving=MovingTruth(cubes, 0.1, frozen_cubes))
-    true_h = []
-    for x, q, t, centres in zip(result.x, result.q, result.t, result.moving):
-        truth = MovingCubes(centres, [1.0], [velocity], stamp=t)
-        D = brute_D(filt.M, filt.b, filt.eps, 0.2, truth, q[None], t, [filt.b - filt.eps])[0]
-        true_h.append(D - filt.lattice.V_at(x, q))
-    return result, min(true_h)
+                          moving=MovingTruth(cubes, 0.1, frozen_cubes), control_period=dt)
+
+    def true_h(x, q, t):
+        truth = MovingCubes(cubes.at(t), [1.0], [velocity], stamp=t)
+        D = brute_D(filt.M, filt.b, filt.eps, 0.2, truth, q[None], t, [filt.b - filt.eps],
+                    filt.moving_margin.horizon)[0]
+        return D - filt.lattice.V_at(x, q)
+
+    deficits = []
+    for i in range(len(result.t) - 1):
+        q, t = result.q[i], result.t[i]
+        if result.status[i] == 'ok' and np.array_equal(q, result.q[i + 1]):
+            h, h_next = true_h(result.x[i], q, t), true_h(result.x[i + 1], q, t + dt)
+            deficits.append((1 - filt.gamma * dt) * h - h_next)
+    return result, np.array(deficits)
 
 
 @pytest.mark.parametrize('case', CASES)
-def test_a_moving_cube_is_avoided_with_the_true_h_above_zero(case):
-    result, true_h = fly(case, frozen_cubes=False)
+def test_on_every_step_that_meets_the_moving_condition_the_true_h_keeps_it(case):
+    result, deficits = fly(case, frozen_cubes=False)
     assert not result.collided and result.reached_goal
-    assert true_h >= -1e-3, true_h
-    _, frozen_h = fly(case, frozen_cubes=True)       # the static filter, same updates: h < 0 on the way
-    assert frozen_h < -0.01, frozen_h
+    assert len(deficits) > 300 and deficits.max() <= 1e-4, deficits.max()
+    _, frozen = fly(case, frozen_cubes=True)     # the static filter, same updates: its steps break it
+    assert frozen.max() > 1e-2, frozen.max()
 
 
 def test_the_saturation_is_continuous_below_the_cap_and_the_margin_and_its_slope_is_its_derivative():
