@@ -107,11 +107,20 @@ class MovingMargin:
         s = np.where(curve, 1.0 - e, np.minimum(1.0 - slope + slope * (u - RAMP_FROM), 1.0))
         return self.b * s, np.where(curve, e, slope * (u < RAMP_TO))
 
+    def reach(self, c):
+        """The margin below which s(m) < c, for each c: s increases to b at RAMP_TO b and stays there, so a cube
+        whose margin is at least this cannot bring D under c (no s evaluated for it)."""
+        u = np.asarray(c, float) / self.b
+        knee = 1.0 - math.exp(-RAMP_FROM)                          # s(RAMP_FROM b) / b
+        curve = -np.log1p(-np.minimum(np.maximum(u, 0.0), knee))
+        ramp = RAMP_FROM + (u - knee) / math.exp(-RAMP_FROM)
+        return self.b * np.where(u <= knee, curve, np.where(u <= 1.0, ramp, np.inf))
+
     def __call__(self, moving, q, t, below, with_rate=True):
         """(D (K,), dD/dt (K,)) at lattice positions q (K, k) and time t, where the moving cubes bring D under
         `below` (K,), the static D; elsewhere (below, 0).  with_rate False: D alone (rate stays 0).
-        A cube counts only where s(0.5 lam |gap|^2) < below + eps: m >= that bound (dcache) and s is
-        increasing, so the others cannot give the min."""
+        A cube counts only where 0.5 lam |gap|^2 < reach(below + eps): m is at least that bound (dcache), so the
+        others cannot give the min."""
         q = np.atleast_2d(q)
         D, rate = np.array(below, float), np.zeros(len(q))
         if moving is None or not len(moving):
@@ -121,14 +130,14 @@ class MovingMargin:
         # First the cubes near the points' bounding box at all (the same bound, box to box).
         lo, hi = q.min(axis=0), q.max(axis=0)
         box_gap = np.maximum(np.maximum(lo - centres, centres - hi) - half[:, None], 0.0)
-        near = self.saturate(0.5 * self.lam * np.einsum('nd,nd->n', box_gap, box_gap))[0] < D.max() + self.eps
+        near = 0.5 * self.lam * np.einsum('nd,nd->n', box_gap, box_gap) < self.reach(D.max() + self.eps)
         if not near.any():
             return D, rate
         centres, half, velocities = centres[near], half[near], moving.velocities[near]
         delta = centres[None] - q[:, None]                                          # (K, N, k)
         gap = cube_gaps(delta, half[None, :, None])
-        lower = self.saturate(0.5 * self.lam * np.einsum('knd,knd->kn', gap, gap))[0]
-        rows, cols = np.nonzero(lower < (D + self.eps)[:, None])
+        lower = 0.5 * self.lam * np.einsum('knd,knd->kn', gap, gap)
+        rows, cols = np.nonzero(lower < self.reach(D + self.eps)[:, None])
         if len(rows) and not with_rate:
             np.minimum.at(D, rows, self.saturate(self.margin(delta[rows, cols], half[cols]))[0] - self.eps)
         elif len(rows):

@@ -160,3 +160,11 @@ def test_the_sweep_is_the_union_of_the_cubes_over_each_points_time_window(k):
     assert np.all(sampled(step + 1e-9)[swept])            # and every swept point is one, within a time step
     assert 0.01 < swept.mean() < 0.95
     np.testing.assert_array_equal(cubes.swept(points, 0.0, 2.5), cubes.swept(points, np.zeros(4000), 2.5))
+
+
+def test_reach_is_where_the_saturation_gets_below_a_bound():
+    mm = MovingMargin(np.eye(3), 1.5, 1e-3, 0.2)
+    m = np.linspace(0.0, 8.0, 8001)
+    s = mm.saturate(m)[0]
+    for c in (-0.1, 0.0, 0.3, 1.2, 1.43, 1.49, 1.5, 1.7):       # on the curve, on the ramp, at b and above
+        np.testing.assert_array_equal(s < c, m < mm.reach(c), err_msg=str(c))

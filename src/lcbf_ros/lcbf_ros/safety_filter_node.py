@@ -40,8 +40,9 @@ MAX_PREDICTION = 0.5      # (s) the oldest odom stamp the delay compensation pre
 MOVING_STALE = 1.0        # (s) moving cubes older than this are flown on with a warning (map/moving is at 10 Hz)
 STATE_FIELDS = ['h', 'q_x', 'q_y', 'q_z', 'status_code', 'solve_time_ms', 'du_norm', 'n_candidates']
 STATUS_CODES = {'ok': 0, 'fallback_infeasible': 1, 'fallback_outside': 2, 'invalid_input': 3,
-                'stale_state': 4, 'no_map': 5, 'hold_limited': 6}
-LEVELS = {'ok': diagnostics.OK, 'hold_limited': diagnostics.OK, 'fallback_infeasible': diagnostics.WARN,
+                'stale_state': 4, 'no_map': 5, 'hold_limited': 6, 'moving_infeasible': 7}
+LEVELS = {'ok': diagnostics.OK, 'hold_limited': diagnostics.OK, 'moving_infeasible': diagnostics.WARN,
+          'fallback_infeasible': diagnostics.WARN,
           'fallback_outside': diagnostics.WARN, 'invalid_input': diagnostics.ERROR}
 
 
