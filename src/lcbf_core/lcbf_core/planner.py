@@ -99,16 +99,17 @@ def with_blocked(grid, blocked):
     return out
 
 
-def arrival(distance, speeds, horizon):
-    """(earliest, latest) times (s) a robot flying between speeds = (slow, fast) m/s reaches points `distance` m
-    away, the latest cut at `horizon`."""
+def arrival(distance, speeds, horizon, stay=False):
+    """(earliest, latest) times (s) a robot flying between speeds = (slow, fast) m/s is at points `distance` m
+    away, the latest cut at `horizon` (stay: it stays there once it gets there, so the horizon)."""
     distance = np.asarray(distance, float)
-    return distance / speeds[1], np.minimum(distance / speeds[0], horizon)
+    latest = np.full(distance.shape, float(horizon)) if stay else np.minimum(distance / speeds[0], horizon)
+    return distance / speeds[1], latest
 
 
-def swept_cells(grid, moving, position, speeds, duration, inflation):
+def swept_cells(grid, moving, position, speeds, duration, inflation, stay=False):
     """Mask (grid.shape) of the cells whose centres a moving cube, grown by `inflation`, sweeps while a robot
-    at `position` could get there (arrival; moving.MovingCubes.swept), within `duration` s; tested over each
+    at `position` could be there (arrival; moving.MovingCubes.swept), within `duration` s; tested over each
     cube's bounding box of its sweep only."""
     mask = np.zeros(grid.shape, bool)
     for i in range(len(moving)):
@@ -121,7 +122,7 @@ def swept_cells(grid, moving, position, speeds, duration, inflation):
             continue
         index = tuple(slice(a, b + 1) for a, b in zip(lo, hi))
         centres = grid.origin + (np.indices(tuple(hi - lo + 1)).reshape(len(lo), -1).T + lo + 0.5) * grid.cell
-        window = arrival(np.linalg.norm(centres - position, axis=1), speeds, duration)
+        window = arrival(np.linalg.norm(centres - position, axis=1), speeds, duration, stay)
         hit = moving.subset([i]).swept(centres, *window, inflation)
         mask[index] |= hit.reshape(tuple(hi - lo + 1))
     return mask
@@ -314,6 +315,7 @@ class NominalPlanner:
     SWEEP_CHECK = 2.0              # s: a route is replanned when a cube goes within this time where it is
     SWEEP_AHEAD = 5.0              # m of the route ahead of the robot so checked
     ARRIVAL_SPEEDS = (0.5, 1.5)    # m/s: a place d m away is reached between d / 1.5 and d / 0.5 s from now
+    HOLD_SWEEP = 5.0               # s: a waiting robot holds out of where the cubes go in this time
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
                  goal_tolerance=0.5, approach_radius=2.0, seed=0, nominal='path_following', carrot_level=5.0,
@@ -331,7 +333,7 @@ class NominalPlanner:
         self.P = clf.lqr(model)                             # the hold and the carrot law: LQR with Q = I, R = I
         self.K = clf.lqr_gain(model, self.P)
         self.goal = None
-        self.moving = None
+        self.moving, self._hold_target, self._hold_due = None, None, False
         self.route = self.route_points = self.path = None
         self.clearance_used = None
         self._retry_in = 0
@@ -366,6 +368,7 @@ class NominalPlanner:
         a route just planned is not replanned at once); and the carrot stops short of a cube near the route."""
         self.moving = moving if moving is not None and len(moving) else None
         self._sweep_due = self.moving is not None
+        self._hold_due = self.moving is not None     # _hold_point works it out again for these cubes
 
     def set_goal(self, goal):
         self.goal = np.asarray(goal, float)
@@ -470,13 +473,13 @@ class NominalPlanner:
         """NominalCommand for state x (n,) at time t (s; None: no progress monitor)."""
         p = x[list(self.model.position_index)]
         if self.goal is None:
-            return NominalCommand(self.hold(x, p), 'no_goal', False)
+            return NominalCommand(self.hold(x, self._hold_point(p)), 'no_goal', False)
         to_goal = np.linalg.norm(p - self.goal)
         if to_goal <= max(self.goal_tolerance, self.approach_radius):
             status = 'at_goal' if to_goal <= self.goal_tolerance else 'approach'
-            return NominalCommand(self.hold(x, self.goal), status, False)
+            return NominalCommand(self.hold(x, self._hold_point(self.goal)), status, False)
         if self._stuck:
-            return NominalCommand(self.hold(x, p), 'stuck', False)
+            return NominalCommand(self.hold(x, self._hold_point(p)), 'stuck', False)
         replanned = False
         where = None if self.route is None else self.path.project(p)       # (arc length, distance), once a call
         if where is None or self._off_route(p, where[1]) > self.replan_distance or self._stalled(where[0], t) \
@@ -498,6 +501,23 @@ class NominalPlanner:
         if self.nominal == 'bang_bang':
             return NominalCommand(self._bang_bang(p), 'following', replanned)
         return NominalCommand(self.hold(x, self._carrot(x, where[0])), 'following', replanned)
+
+    def _hold_point(self, point):
+        """Where to hold instead of `point` (the goal, or where the robot is): `point`, unless a moving cube
+        will come within HOLD_SWEEP where the robot would wait; then the nearest cell where none will (not
+        through a static cube; the long horizon puts it to the side of a cube's path, not ahead of the cube).
+        Worked out once per set_moving."""
+        if self.moving is None:
+            return point
+        if self._hold_due:
+            self._hold_due = False
+            grid, inflation = self._grid(self.plan_clearance), self.robot_radius + self.plan_clearance
+            swept = swept_cells(grid, self.moving, point, self.ARRIVAL_SPEEDS, self.HOLD_SWEEP, inflation, stay=True)
+            cell, self._hold_target = grid.cell_of(point), None
+            if swept[cell]:
+                free = with_blocked(grid, swept).nearest_free(cell, passable=~grid.blocked)
+                self._hold_target = None if free is None else grid.centre(free)
+        return point if self._hold_target is None else self._hold_target
 
     def _swept_ahead(self, p, s):
         """Whether a moving cube goes within SWEEP_CHECK where the route is, SWEEP_AHEAD m ahead of s (or of

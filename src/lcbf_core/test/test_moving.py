@@ -168,3 +168,19 @@ def test_reach_is_where_the_saturation_gets_below_a_bound():
     s = mm.saturate(m)[0]
     for c in (-0.1, 0.0, 0.3, 1.2, 1.43, 1.49, 1.5, 1.7):       # on the curve, on the ramp, at b and above
         np.testing.assert_array_equal(s < c, m < mm.reach(c), err_msg=str(c))
+
+
+@pytest.mark.parametrize('speed', [0.5, 1.0])
+@pytest.mark.parametrize('config_name', ['uav3d_moving.yaml', 'planar_moving.yaml'])
+def test_a_cube_flying_at_a_waiting_robot_misses_it(config_name, speed):
+    config = load_config(f'config/{config_name}')
+    k = 3 if config_name.startswith('uav3d') else 2
+    world = CubeWorld(np.zeros((0, k)), np.zeros(0), bounds=(np.zeros(k), np.full(k, 14.0)))
+    start, centre, towards = np.full(k, 7.0), np.full(k, 7.0), np.zeros(k)
+    centre[0], towards[0] = 3.0, speed                                  # 4 m away, straight at it
+    cubes = MovingCubes([centre], [1.0], [towards])
+    filt, planner = make_filter(config, world), make_planner(config, world, seed=0)      # no goal: it waits
+    result = run_scenario(planner.model, world, filt, planner, start, np.full(k, 100.0), 14.0,
+                          moving=MovingTruth(cubes, 0.1))
+    assert not result.collided and result.min_clearance_m > 0.1, result.min_clearance_m
+    assert result.moving[:, 0, 0].max() > start[0] + 1.5             # the cube went past the robot's place

@@ -312,3 +312,24 @@ def test_a_route_goes_around_where_a_moving_cube_will_be_and_leaves_its_way_firs
     assert planner._clear_from > 0.0
     assert np.linalg.norm(planner.path.at(planner._clear_from) - [3, 5]) <= 1.5      # out of it, near by
     assert not swept_on_the_way(planner, in_its_way, planner._clear_from)
+
+
+def test_a_robot_waiting_where_a_cube_will_come_holds_out_of_its_way():
+    planar = models.get('planar_two_rotor')
+    world = CubeWorld(np.zeros((0, 2)), np.zeros(0), bounds=([0, 0], [20, 10]))
+    planner = NominalPlanner(planar, world, plan_clearance=0.3)
+    x = planar.equilibrium([10, 5])
+    np.testing.assert_allclose(planner.command(x, 0.0).u, planner.hold(x, [10, 5]))       # no goal: holds
+    far = MovingCubes([[2.0, 5.0]], [1.0], [[1.0, 0.0]])          # 7 s from coming within 1 m: no matter
+    planner.set_moving(far)
+    np.testing.assert_allclose(planner.command(x, 0.1).u, planner.hold(x, [10, 5]))
+    coming = MovingCubes([[7.5, 5.0]], [1.0], [[1.0, 0.0]])       # 1.5 s
+    planner.set_moving(coming)
+    cmd = planner.command(x, 0.2)
+    target = planner._hold_target
+    assert cmd.status == 'no_goal' and abs(target[1] - 5.0) >= 1.0 and abs(target[0] - 10.0) <= 1.0
+    assert not coming.swept(target[None], *arrival(np.linalg.norm(target - [10, 5]), planner.ARRIVAL_SPEEDS,
+                                                   planner.HOLD_SWEEP, stay=True), 0.5).any()
+    np.testing.assert_allclose(cmd.u, planner.hold(x, target))
+    planner.set_goal([10, 5])                       # holding at the goal: the same
+    assert planner.command(x, 0.3).status == 'at_goal' and planner._hold_target is not None
