@@ -1,7 +1,8 @@
-"""A moving cube over DDS, with the installed suite: the small map's flight with a cube from the map file that
-crosses the route.  map_server publishes it on map/moving (CUBE + ARROW markers), sim_plant counts it for
-collisions, the filter and the planner take its velocity.  The robot reaches the goal, sim_plant reports no
-collision, and the probe, which moves the cube on from each message as sim_plant does, measures the gap."""
+"""Moving cubes over DDS, with the installed suite: map_server publishes the map file's moving cubes on map/moving
+(CUBE + ARROW markers), sim_plant counts them for collisions, the filter and the planner take their velocities.
+The probe moves each cube on from its message as sim_plant does, and measures the gap to the robot.
+- The small map's flight, with a cube that crosses the route: the robot reaches the goal, no collision.
+- A robot waiting (no goal) in the path of a cube that flies straight at it: it steps aside, no collision."""
 import time
 
 import numpy as np
@@ -19,19 +20,19 @@ from lcbf_ros.qos import GOAL, LATCHED, STREAM
 
 ROOT = __import__('pathlib').Path(__file__).resolve().parents[1]
 RADIUS = 0.2
-START, GOAL_AT = [1.5, 1.5, 1.5], [8.5, 8.5, 8.5]
-# A 1 m cube that crosses the start-goal diagonal below the static cube at (5, 5, 5), as the robot passes.
-MOVING = {'center': [8.0, 1.5, 2.5], 'size': 1.0, 'velocity': [-0.5, 0.5, 0.15]}
+BOUNDS = (np.zeros(3), np.full(3, 10.0))
 
 
-def test_a_cube_crossing_the_route_is_avoided(launch, domain_id, tmp_path):
-    map_data = {'bounds': {'min': [0, 0, 0], 'max': [10, 10, 10]},
-                'obstacles': [{'center': [5, 5, 5], 'size': 2.0}, {'center': [3, 7, 4], 'size': 2.0},
-                              {'center': [7, 3, 6], 'size': 2.0}, {'center': [5, 5, 8.5], 'size': 2.0}, MOVING]}
+def fly(launch, domain_id, tmp_path, obstacles, start, goal, seconds):
+    """Launch the suite on a 10 m map with `obstacles`, the robot at `start`; send `goal` (or none) 2 s after the
+    first odom and map/moving; spin until it is within 0.5 m of the goal or `seconds` pass.  Returns (odom as
+    (stamp, position), the first moving cube's centre and the gap to the nearest one along it (every 5th
+    odom), collision flags)."""
+    map_data = {'bounds': {'min': BOUNDS[0].tolist(), 'max': BOUNDS[1].tolist()}, 'obstacles': obstacles}
     (tmp_path / 'map.yaml').write_text(yaml.safe_dump(map_data))
     config = yaml.safe_load((ROOT / 'config' / 'uav3d_moving.yaml').read_text())
     config['map_server']['ros__parameters'].update(map_file=str(tmp_path / 'map.yaml'), moving_count=0)
-    config['sim_plant']['ros__parameters']['start'] = START
+    config['sim_plant']['ros__parameters']['start'] = start
     path = tmp_path / 'config.yaml'
     path.write_text(yaml.safe_dump(config))
     procs = launch(path)
@@ -53,27 +54,49 @@ def test_a_cube_crossing_the_route_is_avoided(launch, domain_id, tmp_path):
             executor.spin_once(timeout_sec=0.05)
         assert odom and cubes, f'odom: {len(odom)}, map/moving: {len(cubes)} messages'
         time.sleep(2.0)                                 # the filter and the planner have their maps
-        goal = PoseStamped()
-        goal.header.frame_id = 'map'
-        goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = GOAL_AT
-        goal.pose.orientation.w = 1.0
-        goal_pub.publish(goal)
-        end = time.monotonic() + 60.0
-        while time.monotonic() < end and np.linalg.norm(np.array(odom[-1][1]) - GOAL_AT) > 0.5:
+        if goal is not None:
+            message = PoseStamped()
+            message.header.frame_id = 'map'
+            message.pose.position.x, message.pose.position.y, message.pose.position.z = goal
+            message.pose.orientation.w = 1.0
+            goal_pub.publish(message)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and (goal is None or np.linalg.norm(np.array(odom[-1][1]) - goal) > 0.5):
             executor.spin_once(timeout_sec=0.05)
-        bounds = (np.zeros(3), np.full(3, 10.0))
-        gaps = []
+        centres, gaps = [], []
         for t, p in odom[::5]:
             last = [c for c in cubes if c.stamp <= t]
             if last:
-                gaps.append(last[-1].advanced(t - last[-1].stamp, bounds).distance(np.array([p]))[0])
-        print(f'moving cube: closest {min(gaps):.3f} m from the robot centre; {len(cubes)} map/moving messages')
-        assert np.linalg.norm(np.array(odom[-1][1]) - GOAL_AT) <= 0.5, f'stopped at {odom[-1][1]}'
-        assert not any(collided)
-        assert min(gaps) > RADIUS
-        # How near it comes depends on the start-up timing (0.9-1.8 m seen): this checks the plumbing and
-        # that nothing hits, not a close dodge (test_moving.py does that in lcbf-sim).
-        assert min(gaps) < 2.5, 'the cube never came near: the test flew past it'
+                now = last[-1].advanced(t - last[-1].stamp, BOUNDS)
+                centres.append(now.centers[0])
+                gaps.append(now.distance(np.array([p]))[0])
         assert all(p.poll() is None for p in procs.values())
+        return odom, np.array(centres), np.array(gaps), collided
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def test_a_cube_crossing_the_route_is_avoided(launch, domain_id, tmp_path):
+    start, goal = [1.5, 1.5, 1.5], [8.5, 8.5, 8.5]
+    obstacles = [{'center': [5, 5, 5], 'size': 2.0}, {'center': [3, 7, 4], 'size': 2.0},
+                 {'center': [7, 3, 6], 'size': 2.0}, {'center': [5, 5, 8.5], 'size': 2.0},
+                 # a 1 m cube that crosses the start-goal diagonal below the static cube at (5, 5, 5)
+                 {'center': [8.0, 1.5, 2.5], 'size': 1.0, 'velocity': [-0.5, 0.5, 0.15]}]
+    odom, _, gaps, collided = fly(launch, domain_id, tmp_path, obstacles, start, goal, 60.0)
+    print(f'crossing cube: closest {gaps.min():.3f} m from the robot centre')
+    assert np.linalg.norm(np.array(odom[-1][1]) - goal) <= 0.5, f'stopped at {odom[-1][1]}'
+    assert not any(collided) and gaps.min() > RADIUS
+    # How near it comes depends on the start-up timing (0.9-1.8 m seen): this checks that nothing hits on
+    # the way, not a close dodge (the next test, and test_moving.py in lcbf-sim, do that).
+    assert gaps.min() < 2.5, 'the cube never came near: the test flew past it'
+
+
+def test_a_robot_waiting_in_a_cubes_path_steps_aside(launch, domain_id, tmp_path):
+    start = [5.0, 5.0, 5.0]
+    cube = {'center': [8.5, 5.0, 5.0], 'size': 1.0, 'velocity': [-0.5, 0.0, 0.0]}    # at the robot's centre line
+    odom, centres, gaps, collided = fly(launch, domain_id, tmp_path, [cube], start, None, 15.0)
+    moved = max(np.linalg.norm(np.array(p)[1:] - start[1:]) for _, p in odom)
+    print(f'waiting robot: closest {gaps.min():.3f} m from the cube, stepped {moved:.2f} m aside')
+    assert not any(collided) and gaps.min() > RADIUS
+    assert moved >= 0.7            # off the cube's line by its half edge and the robot radius at least
+    assert centres[:, 0].min() < start[0] - 1.5     # the cube went through where the robot waited

@@ -104,7 +104,7 @@ class LyapunovCBFFilter:
         self.K_lqr = clf.lqr_gain(model, self.P, R)
         self.lattice = Lattice(self.P, self.T, self.b, self.dq)
         self.cache = DCache(world, self.M, self.b, self.eps, self.dq, float(robot_radius))
-        self.moving, self._last_D = None, None
+        self.moving, self._recent_D = None, {}
         self.moving_margin = MovingMargin(self.M, self.b, self.eps, float(robot_radius),
                                           non_negative('moving_horizon', moving_horizon))
         self._solve = make_solver(qp_solver, model.m)
@@ -145,15 +145,17 @@ class LyapunovCBFFilter:
 
     def _active_D(self, t):
         """(D(q_j, t), dD/dt) of the active CBF: the static cache's, then the moving cubes' (docs/moving.md).
-        The last answer is kept: a step asks for the same (q_j, t) in the switch and in (18)."""
+        The last two answers are kept: a step asks for (q_j, t) in the switch and in (18), and its hold for
+        (q_j, t + dt), which is the next step's t."""
         D = self.cache.at(self.active)
         if self.moving is None:
             return D, 0.0
-        key = (tuple(self.active), t, self.moving, D)
-        if self._last_D is None or self._last_D[0] != key:
+        key = (tuple(self.active), round(t, 9), self.moving, D)
+        if key not in self._recent_D:
             D, rate = self.moving_margin(self.moving, self.active * self.dq, t, [D])
-            self._last_D = key, (float(D[0]), float(rate[0]))
-        return self._last_D[1]
+            self._recent_D = {k: v for k, v in self._recent_D.items() if k[1] > key[1] - 2 * self.switch_period}
+            self._recent_D[key] = float(D[0]), float(rate[0])
+        return self._recent_D[key]
 
     def reset(self):
         """Forget the active CBF and the inputs sent (e.g. after the robot was moved); the next step switches."""

@@ -14,7 +14,8 @@ the speed, is what the CLF's level set allows, and the law brakes by itself at t
 Both: within `goal_tolerance` the goal counts as reached; with no route at plan_clearance the
 clearance is halved down to zero beyond the robot radius before "no route"; and with no progress
 along the route for stall_time s the planner replans around the place, and after max_stalls
-replans reports "stuck" (hover) instead of trying forever.
+replans reports "stuck" (hover) instead of trying forever.  Moving cubes (set_moving): routes go
+around where they will be when the robot gets there, and a waiting robot holds out of their way.
 """
 import heapq
 import itertools
@@ -362,10 +363,11 @@ class NominalPlanner:
         return True
 
     def set_moving(self, moving):
-        """Moving cubes (moving.MovingCubes, or None) from now on.  Routes go around where they go within
-        SWEEP_TIME (the robot first leaves that strip if it is in one), when some route does (else through);
-        the route is replanned when a cube will cross its SWEEP_AHEAD m ahead within SWEEP_CHECK (shorter:
-        a route just planned is not replanned at once); and the carrot stops short of a cube near the route."""
+        """Moving cubes (moving.MovingCubes, or None) from now on (docs/moving.md).  Routes go around the cells
+        a cube will cover, within SWEEP_TIME, while the robot could be there (swept_cells; a robot already in
+        one leaves it first), when some route does (else through them); the route is replanned when a cube will
+        so cross its SWEEP_AHEAD m ahead within SWEEP_CHECK (shorter: a route just planned is not replanned at
+        once); the carrot stops short of a cube near the route; and a waiting robot holds out of their way."""
         self.moving = moving if moving is not None and len(moving) else None
         self._sweep_due = self.moving is not None
         self._hold_due = self.moving is not None     # _hold_point works it out again for these cubes
