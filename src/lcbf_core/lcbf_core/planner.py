@@ -416,40 +416,38 @@ class NominalPlanner:
             for clearance in self.clearances():
                 found = self._search(clearance, position, dodge)
                 if found is not None:
-                    grid, path = found
+                    grid, path, swept = found
                     self.route, self.grid, self.clearance_used = path, grid, clearance
                     self.route_points = np.array([grid.centre(c) for c in path])
                     if self.nominal == 'path_following':
                         self.route_points = shortcut(grid, np.vstack([position, self.route_points[1:-1], self.goal]))
                     self.path = Route(self.route_points)
-                    self._clear_from = self._first_free(grid) if dodge else 0.0
+                    self._clear_from = 0.0 if swept is None else self._first_out(swept, grid)
                     return True
         return False
 
-    def _first_free(self, grid):
-        """The arc length at which the route leaves the blocked cells it starts in (a sweep the robot is in)."""
+    def _first_out(self, swept, grid):
+        """The arc length at which the route leaves the swept cells (mask) it starts in (0 if it starts out)."""
         s = np.arange(0.0, self.path.length, grid.cell / 4)
         points = np.array([self.path.at(v) for v in s])
-        free = ~grid.blocked[tuple(np.array([grid.cell_of(p) for p in points]).T)]
-        return float(s[np.argmax(free)]) if free.any() else self.path.length
+        out = ~swept[tuple(np.array([grid.cell_of(p) for p in points]).T)]
+        return float(s[np.argmax(out)]) if out.any() else self.path.length
 
     def _search(self, clearance, position, dodge=False):
-        """(grid, cell path) of the A* search at `clearance` (avoiding where the robot stalled and, dodge, the
-        moving cubes' sweeps), or None."""
+        """(grid, cell path, swept) of the A* search at `clearance` (avoiding where the robot stalled and, dodge,
+        the cells the moving cubes sweep: the mask swept, else None), or None."""
         grid = self._grid(clearance)
         if self._avoid:
             grid = self._with_avoided(grid)
-        start = None
-        if dodge:
+        start, swept = self._free_cell_near(grid, position), None
+        if dodge and start is not None:
             static, inflation = grid, self.robot_radius + clearance
-            grid = with_blocked(grid, swept_cells(grid, self.moving, position, self.ARRIVAL_SPEEDS, self.SWEEP_TIME,
-                                                  inflation))
-            cell = grid.nearest_free(grid.cell_of(position), passable=~static.blocked)    # out of a sweep
+            swept = swept_cells(grid, self.moving, position, self.ARRIVAL_SPEEDS, self.SWEEP_TIME, inflation)
+            grid = with_blocked(grid, swept)
+            start = grid.nearest_free(start, passable=~static.blocked)         # out of a sweep, if in one
             reach = 1.5 * grid.cell * math.sqrt(len(position)) + inflation + float(self.moving.sizes.max()) / 2
-            if cell is not None and np.linalg.norm(grid.centre(cell) - position) <= reach:
-                start = cell
-        else:
-            start = self._free_cell_near(grid, position)
+            if start is not None and np.linalg.norm(grid.centre(start) - position) > reach:
+                start = None
         goal = self._free_cell_near(grid, self.goal)
         if start is None or goal is None:
             return None
@@ -457,7 +455,7 @@ class NominalPlanner:
             path = astar_diagonal(grid, start, goal, self.ASTAR_WEIGHT)
         else:
             path = astar(grid, start, goal)
-        return None if path is None else (grid, path)
+        return None if path is None else (grid, path, swept)
 
     def _with_avoided(self, grid):
         """A copy of `grid` with the places the robot stalled at blocked."""
