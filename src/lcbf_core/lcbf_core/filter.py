@@ -40,7 +40,7 @@ class FilterOutput:
     status one of 'ok', 'hold_limited' ((18) can be met, the condition over the hold cannot: the LQR law),
     'moving_infeasible' (no input meets the moving cubes' condition: u meets the static cubes' alone),
     'fallback_infeasible', 'fallback_outside', 'invalid_input';
-    n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 at the last switch;
+    n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 (the static cubes' D) at the last switch;
     switched: whether this step re-selected q; constraint_residual: Lf h + Lg h u + gamma h
     (>= 0 when the CBF condition holds; nan when no input meets it).
     """
@@ -264,20 +264,27 @@ class LyapunovCBFFilter:
         inside = box.values < self.b
         # D for the whole box, not just the ellipsoid: fewer, larger batches as the box moves.
         D = self.cache.lookup(box.lo, box.hi)
-        if self.moving is not None:                   # only inside the level set: the candidates' D
-            D = D.copy()
-            q = (np.argwhere(inside) + box.lo) * self.dq
-            D[inside] = self.moving_margin(self.moving, q, t, D[inside], with_rate=False)[0]
         candidates = inside & (D > 0)
         self.n_candidates = int(np.count_nonzero(candidates))
         if self.n_candidates == 0:
             return False
         h = np.where(candidates, D - box.values, -np.inf)
-        best = np.argmax(h)
+        h_active = -np.inf
         if self.active is not None:
             D_active = self._active_D(t)[0]
-            if D_active > 0 and D_active - self.lattice.V_at(x, self.active * self.dq) >= h.flat[best]:
-                return True
+            if D_active > 0:
+                h_active = D_active - self.lattice.V_at(x, self.active * self.dq)
+        could = np.flatnonzero(h > h_active) if self.moving is not None else ()
+        if len(could):
+            # Moving cubes only lower D: a point whose static h is not above the active one's cannot win.
+            q = (np.array(np.unravel_index(could, h.shape)).T + box.lo) * self.dq
+            D_moving = self.moving_margin(self.moving, q, t, D.flat[could], with_rate=False)[0]
+            h.flat[could] = np.where(D_moving > 0, D_moving - box.values.flat[could], -np.inf)
+        best = np.argmax(h)
+        if h.flat[best] == -np.inf:                   # the moving cubes leave no candidate
+            return False
+        if h_active > -np.inf and h_active >= h.flat[best]:
+            return True
         self.active = box.lo + np.array(np.unravel_index(best, h.shape))
         return True
 
