@@ -145,8 +145,8 @@ class LyapunovCBFFilter:
 
     def _active_D(self, t):
         """(D(q_j, t), dD/dt) of the active CBF: the static cache's, then the moving cubes' (docs/moving.md).
-        The last two answers are kept: a step asks for (q_j, t) in the switch and in (18), and its hold for
-        (q_j, t + dt), which is the next step's t."""
+        The answers of the last two switch periods are kept: a step asks for (q_j, t) in the switch and in (18),
+        and its hold for (q_j, t + dt), which is the next step's t."""
         D = self.cache.at(self.active)
         if self.moving is None:
             return D, 0.0

@@ -69,7 +69,7 @@ class MovingCubes:
         return MovingCubes(self.centers[index], self.sizes[index], self.velocities[index], self.stamp)
 
     def still(self):
-        """The cubes where they are now, with no velocity: what a planner that ignores it knows."""
+        """The cubes where they are now, with no velocity: what the static filter's planner is told."""
         return MovingCubes(self.centers, self.sizes, np.zeros_like(self.velocities), self.stamp)
 
     def distance(self, points, t=None):
