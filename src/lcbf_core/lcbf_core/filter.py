@@ -197,8 +197,8 @@ class LyapunovCBFFilter:
         q = self.active * self.dq
         D, D_rate = self._active_D(t)
         found = self._enforce(x, q, u_nom, D, D_rate, lambda: self._active_D(t + self.switch_period)[0])
-        D_static = self.cache.at(self.active)
-        if found is None and (D, D_rate) != (D_static, 0.0):
+        D_static = self.cache.at(self.active) if found is None and self.moving is not None else None
+        if D_static is not None and (D, D_rate) != (D_static, 0.0):
             # No input meets the moving cubes' condition: keep the static cubes' (the paper's guarantee) and let
             # the nominal, which the planner routes out of the cubes' way, flee (docs/moving.md).
             found = self._enforce(x, q, u_nom, D_static, 0.0, lambda: D_static)

@@ -6,9 +6,8 @@ import numpy as np
 
 from .moving import frozen
 
-# A collision after the filter found no input meeting its condition (fallback_infeasible, hold_limited,
-# moving_infeasible)
-# within this long counts as boxed in: a moving cube the input box could not outrun.
+# A collision within this long of a step with one of these statuses (no input met the filter's condition)
+# counts as boxed in: a moving cube the input box could not outrun.
 BOXED_IN_WINDOW = 0.5
 BOXED_IN_STATUSES = ('fallback_infeasible', 'hold_limited', 'moving_infeasible')
 
