@@ -59,9 +59,13 @@ def fly(launch, domain_id, tmp_path, obstacles, start, goal, seconds):
             message.header.frame_id = 'map'
             message.pose.position.x, message.pose.position.y, message.pose.position.z = goal
             message.pose.orientation.w = 1.0
-            goal_pub.publish(message)
-        end = time.monotonic() + seconds
+        end, sent = time.monotonic() + seconds, 0.0
         while time.monotonic() < end and (goal is None or np.linalg.norm(np.array(odom[-1][1]) - goal) > 0.5):
+            # goal_pose is best effort: sent again every 0.5 s until the robot is on its way (CI lost one)
+            if goal is not None and time.monotonic() > sent + 0.5 and np.linalg.norm(np.subtract(odom[-1][1],
+                                                                                                start)) < 0.3:
+                goal_pub.publish(message)
+                sent = time.monotonic()
             executor.spin_once(timeout_sec=0.05)
         centres, gaps = [], []
         for t, p in odom[::5]:
