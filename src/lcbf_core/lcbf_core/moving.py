@@ -5,6 +5,7 @@ The filter assumes each cube keeps its velocity until the next update (a tracker
 model); the simulated truth bounces them off the bounds.  Static cubes keep the D(q) cache; the moving
 ones, few, are evaluated at every step.
 """
+import itertools
 import math
 
 import numpy as np
@@ -47,6 +48,24 @@ class MovingCubes:
         out = object.__new__(MovingCubes)          # checked once, in __init__: this runs every millisecond
         out.__dict__.update(self.__dict__, centers=c, velocities=v, stamp=self.stamp + dt)
         return out
+
+    def bounced(self, bounds, duration):
+        """These cubes and, for each that reaches faces of bounds = (lo, hi) within `duration` s, its mirror images
+        across them (every combination of the faces it reaches): under constant velocity an image flies the path
+        the cube flies once it bounced (advanced), one bounce per axis, so their sweeps (swept) cover the truth's."""
+        lo, hi = bounds[0] + self.sizes[:, None] / 2, bounds[1] - self.sizes[:, None] / 2
+        ahead = self.centers + self.velocities * duration
+        face = np.where(ahead > hi, hi, np.where(ahead < lo, lo, np.nan))            # (N, k): the face reached
+        centers, velocities, sizes = [self.centers], [self.velocities], [self.sizes]
+        for i in np.flatnonzero(np.isfinite(face).any(axis=1)):
+            axes = np.flatnonzero(np.isfinite(face[i]))
+            for flip in itertools.product((False, True), repeat=len(axes)):
+                if any(flip):
+                    c, v = self.centers[i].copy(), self.velocities[i].copy()
+                    mirrored = axes[list(flip)]
+                    c[mirrored], v[mirrored] = 2 * face[i, mirrored] - c[mirrored], -v[mirrored]
+                    centers.append(c[None]), velocities.append(v[None]), sizes.append(self.sizes[i:i + 1])
+        return MovingCubes(np.vstack(centers), np.concatenate(sizes), np.vstack(velocities), self.stamp)
 
     def swept(self, points, start, end, inflation=0.0):
         """Whether each point (P, k) lies within a cube grown by `inflation` on every side at some time in

@@ -100,15 +100,17 @@ def with_blocked(grid, blocked):
     return out
 
 
-def arrival(distance, speeds, horizon, stay=False):
-    """(earliest, latest) times (s) a robot flying between speeds = (slow, fast) m/s is at points `distance` m
-    away, the latest cut at `horizon` (stay: it stays there once it gets there, so the horizon)."""
+def arrival(distance, pace, horizon, stay=False):
+    """(earliest, latest) times (s) a robot is at points `distance` m away, for pace = (slow, fast, lag): it flies
+    between slow and fast m/s once it is going, and takes up to lag s to get going (to turn, to speed up); the
+    latest cut at `horizon` (stay: it stays there once it gets there, so the horizon)."""
     distance = np.asarray(distance, float)
-    latest = np.full(distance.shape, float(horizon)) if stay else np.minimum(distance / speeds[0], horizon)
-    return distance / speeds[1], latest
+    slow, fast, lag = pace
+    latest = np.full(distance.shape, float(horizon)) if stay else np.minimum(distance / slow + lag, horizon)
+    return distance / fast, latest
 
 
-def swept_cells(grid, moving, position, speeds, duration, inflation, stay=False):
+def swept_cells(grid, moving, position, pace, duration, inflation, stay=False):
     """Mask (grid.shape) of the cells whose centres a moving cube, grown by `inflation`, sweeps while a robot
     at `position` could be there (arrival; moving.MovingCubes.swept), within `duration` s; tested over each
     cube's bounding box of its sweep only."""
@@ -123,10 +125,36 @@ def swept_cells(grid, moving, position, speeds, duration, inflation, stay=False)
             continue
         index = tuple(slice(a, b + 1) for a, b in zip(lo, hi))
         centres = grid.origin + (np.indices(tuple(hi - lo + 1)).reshape(len(lo), -1).T + lo + 0.5) * grid.cell
-        window = arrival(np.linalg.norm(centres - position, axis=1), speeds, duration, stay)
+        window = arrival(np.linalg.norm(centres - position, axis=1), pace, duration, stay)
         hit = moving.subset([i]).swept(centres, *window, inflation)
         mask[index] |= hit.reshape(tuple(hi - lo + 1))
     return mask
+
+
+def flight_clear(moving, a, b, pace, horizon, radius):
+    """Whether a robot flying straight from a to b (m) at pace (arrival; once going: no lag, which the sweeps of
+    where it goes have) meets no moving cube grown by `radius` on the way (sampled every 10 cm)."""
+    length = float(np.linalg.norm(b - a))
+    d = np.linspace(0.0, length, max(2, int(math.ceil(length / 0.1)) + 1))
+    points = a + d[:, None] * ((b - a) / length if length > 0 else 0.0)
+    return not moving.swept(points, *arrival(d, (pace[0], pace[1], 0.0), horizon), radius).any()
+
+
+def way_out(grid, static, moving, position, near, pace, horizon, radius, reach):
+    """The free cell of `grid` (the sweeps blocked) nearest `near` and within `reach` m of it that a straight
+    flight from `position` reaches with no static cube in the way (on `static`, the grid without the sweeps;
+    leaving) and no moving cube met (flight_clear); None if none.  Nearest alone could lie across the cube,
+    behind it (its sweep ends there), and the way there through it."""
+    lo, hi = grid.cell_of(near - reach), grid.cell_of(near + reach)
+    cells = np.indices(tuple(np.array(hi) - lo + 1)).reshape(len(lo), -1).T + lo
+    centres = grid.origin + (cells + 0.5) * grid.cell
+    distance = np.linalg.norm(centres - near, axis=1)
+    keep = (distance <= reach) & ~grid.blocked[tuple(cells.T)]
+    for i in np.flatnonzero(keep)[np.argsort(distance[keep], kind='stable')]:
+        if segment_free(static, position, centres[i], leaving=True) and \
+                flight_clear(moving, position, centres[i], pace, horizon, radius):
+            return tuple(int(v) for v in cells[i])
+    return None
 
 
 def walk_back(parent, cell):
@@ -315,8 +343,9 @@ class NominalPlanner:
     SWEEP_TIME = 3.0               # s: routes go around where the moving cubes go in this time (docs/moving.md)
     SWEEP_CHECK = 2.0              # s: a route is replanned when a cube goes within this time where it is
     SWEEP_AHEAD = 5.0              # m of the route ahead of the robot so checked
-    ARRIVAL_SPEEDS = (0.5, 1.5)    # m/s: a place d m away is reached between d / 1.5 and d / 0.5 s from now
+    ARRIVAL = (0.5, 1.5, 1.0)      # a place d m away is reached between d / 1.5 and d / 0.5 + 1 s from now
     HOLD_SWEEP = 5.0               # s: a waiting robot holds out of where the cubes go in this time
+    HOLD_REACH = 3.0               # m: and at most this far from where it would wait
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
                  goal_tolerance=0.5, approach_radius=2.0, seed=0, nominal='path_following', carrot_level=5.0,
@@ -334,7 +363,7 @@ class NominalPlanner:
         self.P = clf.lqr(model)                             # the hold and the carrot law: LQR with Q = I, R = I
         self.K = clf.lqr_gain(model, self.P)
         self.goal = None
-        self.moving, self._hold_target, self._hold_due = None, None, False
+        self.moving, self._paths, self._hold_target, self._hold_due = None, None, None, False
         self.route = self.route_points = self.path = None
         self.clearance_used = None
         self._retry_in = 0
@@ -369,6 +398,8 @@ class NominalPlanner:
         so cross its SWEEP_AHEAD m ahead within SWEEP_CHECK (shorter: a route just planned is not replanned at
         once); the carrot stops short of a cube near the route; and a waiting robot holds out of their way."""
         self.moving = moving if moving is not None and len(moving) else None
+        # The sweeps follow them as they will go: bouncing off the bounds, as the map server's and the sim's do.
+        self._paths = None if self.moving is None else self.moving.bounced(self.world.bounds, self.HOLD_SWEEP)
         self._sweep_due = self.moving is not None
         self._hold_due = self.moving is not None     # _hold_point works it out again for these cubes
 
@@ -442,12 +473,12 @@ class NominalPlanner:
         start, swept = self._free_cell_near(grid, position), None
         if dodge and start is not None:
             static, inflation = grid, self.robot_radius + clearance
-            swept = swept_cells(grid, self.moving, position, self.ARRIVAL_SPEEDS, self.SWEEP_TIME, inflation)
+            swept = swept_cells(grid, self._paths, position, self.ARRIVAL, self.SWEEP_TIME, inflation)
             grid = with_blocked(grid, swept)
-            start = grid.nearest_free(start, passable=~static.blocked)         # out of a sweep, if in one
-            reach = 1.5 * grid.cell * math.sqrt(len(position)) + inflation + float(self.moving.sizes.max()) / 2
-            if start is not None and np.linalg.norm(grid.centre(start) - position) > reach:
-                start = None
+            if swept[start]:                                                  # out of the sweep first
+                reach = 1.5 * grid.cell * math.sqrt(len(position)) + inflation + float(self.moving.sizes.max()) / 2
+                start = way_out(grid, static, self._paths, position, position, self.ARRIVAL,
+                                self.SWEEP_TIME, self.robot_radius, reach)
         goal = self._free_cell_near(grid, self.goal)
         if start is None or goal is None:
             return None
@@ -473,13 +504,13 @@ class NominalPlanner:
         """NominalCommand for state x (n,) at time t (s; None: no progress monitor)."""
         p = x[list(self.model.position_index)]
         if self.goal is None:
-            return NominalCommand(self.hold(x, self._hold_point(p)), 'no_goal', False)
+            return NominalCommand(self.hold(x, self._hold_point(p, p)), 'no_goal', False)
         to_goal = np.linalg.norm(p - self.goal)
         if to_goal <= max(self.goal_tolerance, self.approach_radius):
             status = 'at_goal' if to_goal <= self.goal_tolerance else 'approach'
-            return NominalCommand(self.hold(x, self._hold_point(self.goal)), status, False)
+            return NominalCommand(self.hold(x, self._hold_point(self.goal, p)), status, False)
         if self._stuck:
-            return NominalCommand(self.hold(x, self._hold_point(p)), 'stuck', False)
+            return NominalCommand(self.hold(x, self._hold_point(p, p)), 'stuck', False)
         replanned = False
         where = None if self.route is None else self.path.project(p)       # (arc length, distance), once a call
         if where is None or self._off_route(p, where[1]) > self.replan_distance or self._stalled(where[0], t) \
@@ -502,21 +533,23 @@ class NominalPlanner:
             return NominalCommand(self._bang_bang(p), 'following', replanned)
         return NominalCommand(self.hold(x, self._carrot(x, where[0])), 'following', replanned)
 
-    def _hold_point(self, point):
-        """Where to hold instead of `point` (the goal, or where the robot is): `point`, unless a moving cube
-        will come within HOLD_SWEEP where the robot would wait; then the nearest cell where none will (not
-        through a static cube; the long horizon puts it to the side of a cube's path, not ahead of the cube).
-        Worked out once per set_moving."""
+    def _hold_point(self, point, p):
+        """Where to hold instead of `point` (the goal, or p, where the robot is): `point`, unless a moving cube
+        will come within HOLD_SWEEP where the robot would wait, or meet it on its way there; then the nearest cell
+        to `point`, within HOLD_REACH, where none will and that the robot reaches meeting none (way_out; the long
+        horizon puts it to the side of a cube's path, not ahead of the cube).  Worked out once per set_moving."""
         if self.moving is None:
             return point
         if self._hold_due:
             self._hold_due = False
             grid, inflation = self._grid(self.plan_clearance), self.robot_radius + self.plan_clearance
-            swept = swept_cells(grid, self.moving, point, self.ARRIVAL_SPEEDS, self.HOLD_SWEEP, inflation, stay=True)
-            cell, self._hold_target = grid.cell_of(point), None
-            if swept[cell]:
-                free = with_blocked(grid, swept).nearest_free(cell, passable=~grid.blocked)
-                self._hold_target = None if free is None else grid.centre(free)
+            swept = swept_cells(grid, self._paths, p, self.ARRIVAL, self.HOLD_SWEEP, inflation, stay=True)
+            self._hold_target = None
+            if swept[grid.cell_of(point)] or not flight_clear(self._paths, p, point, self.ARRIVAL,
+                                                              self.HOLD_SWEEP, self.robot_radius):
+                cell = way_out(with_blocked(grid, swept), grid, self._paths, p, point, self.ARRIVAL,
+                               self.HOLD_SWEEP, self.robot_radius, self.HOLD_REACH)
+                self._hold_target = None if cell is None else grid.centre(cell)
         return point if self._hold_target is None else self._hold_target
 
     def _swept_ahead(self, p, s):
@@ -531,7 +564,7 @@ class NominalPlanner:
         self._sweep_due = False
         s = max(s, self._clear_from)
         ahead = np.array([self.path.at(s + d) for d in np.arange(0.0, self.SWEEP_AHEAD, self.grid_cell / 4)])
-        swept = swept_cells(self.grid, self.moving, p, self.ARRIVAL_SPEEDS, self.SWEEP_CHECK,
+        swept = swept_cells(self.grid, self._paths, p, self.ARRIVAL, self.SWEEP_CHECK,
                             self.robot_radius + self.clearance_used)
         return bool(swept[tuple(np.array([self.grid.cell_of(a) for a in ahead]).T)].any())
 

@@ -162,6 +162,26 @@ def test_the_sweep_is_the_union_of_the_cubes_over_each_points_time_window(k):
     np.testing.assert_array_equal(cubes.swept(points, 0.0, 2.5), cubes.swept(points, np.zeros(4000), 2.5))
 
 
+@pytest.mark.parametrize('k', [2, 3])
+def test_the_bounced_cubes_sweep_where_the_truth_goes(k):
+    rng = np.random.default_rng(10 + k)
+    bounds = (np.zeros(k), np.full(k, 6.0))
+    cubes = MovingCubes(rng.uniform(0.5, 5.5, (8, k)), rng.uniform(0.3, 1.0, 8), rng.uniform(-1.0, 1.0, (8, k)))
+    cubes.centers[:] = np.clip(cubes.centers, cubes.sizes[:, None] / 2, 6.0 - cubes.sizes[:, None] / 2)
+    points = rng.uniform(0.0, 6.0, (3000, k))
+    truth, taus = cubes, np.arange(0.0, 3.0, 0.01)        # one bounce per axis at most
+    hits_p, hits_t = [], []
+    for tau in taus:               # the truth, bouncing: which points it covers (grown by 0.2) at each time
+        inside = (np.abs(points[:, None] - truth.centers[None]).max(axis=2) <= truth.sizes / 2 + 0.2).any(axis=1)
+        hits_p.append(np.flatnonzero(inside)), hits_t.append(np.full(inside.sum(), tau))
+        truth = truth.advanced(0.01, bounds)
+    hits_p, hits_t = np.concatenate(hits_p), np.concatenate(hits_t)
+    bounced = cubes.bounced(bounds, 3.0)
+    assert len(bounced) > len(cubes)
+    assert bounced.swept(points[hits_p], hits_t, hits_t, 0.2 + 1e-6).all()
+    assert not cubes.swept(points[hits_p], hits_t, hits_t, 0.2 + 1e-6).all()          # straight lines miss some
+
+
 def test_reach_is_where_the_saturation_gets_below_a_bound():
     mm = MovingMargin(np.eye(3), 1.5, 1e-3, 0.2)
     m = np.linspace(0.0, 8.0, 8001)

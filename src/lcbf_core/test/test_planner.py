@@ -8,7 +8,7 @@ import pytest
 
 from lcbf_core import CubeWorld, models
 from lcbf_core.moving import MovingCubes
-from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, arrival, astar
+from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, arrival, astar, way_out, with_blocked
 
 
 def bfs_length(blocked, start, goal):
@@ -281,7 +281,7 @@ def test_no_progress_replans_around_the_place_then_reports_stuck():
 def swept_on_the_way(planner, cubes, start=0.0):
     """Whether `cubes` are, at the robot's earliest to latest arrival, on the planner's route from arc length start."""
     s = np.arange(start, planner.path.length, 0.05)
-    window = arrival(s, planner.ARRIVAL_SPEEDS, planner.SWEEP_TIME)
+    window = arrival(s, planner.ARRIVAL, planner.SWEEP_TIME)
     return cubes.swept(np.array([planner.path.at(v) for v in s]), *window, 0.2).any()
 
 
@@ -306,12 +306,27 @@ def test_a_route_goes_around_where_a_moving_cube_will_be_and_leaves_its_way_firs
     planner.set_goal([17, 5])
     planner.set_moving(chasing)
     assert planner.command(x, 0.5).replanned and planner.path.length == pytest.approx(14.0)
-    in_its_way = MovingCubes([[3.9, 5.0]], [1.0], [[-1.0, 0.0]])  # the robot is in the grown cube already
+    in_its_way = MovingCubes([[5.0, 5.0]], [1.0], [[-1.0, 0.0]])  # the robot is in its sweep already
     planner.set_moving(in_its_way)
     assert planner.command(x, 0.6).replanned
     assert planner._clear_from > 0.0
     assert np.linalg.norm(planner.path.at(planner._clear_from) - [3, 5]) <= 1.5      # out of it, near by
     assert not swept_on_the_way(planner, in_its_way, planner._clear_from)
+
+
+def test_the_way_out_of_a_sweep_does_not_go_through_the_cube():
+    grid = OccupancyGrid(CubeWorld(np.zeros((0, 2)), np.zeros(0), bounds=([0, 0], [20, 10])), 0.5, 0.2)
+    robot = np.array([5.0, 5.0])
+    swept = np.ones(grid.shape, bool)
+    behind, aside = grid.cell_of([7.25, 5.25]), grid.cell_of([5.25, 7.75])      # 2.26 and 2.76 m away
+    swept[behind] = swept[aside] = False
+    out = with_blocked(grid, swept)
+    between = MovingCubes([[6.2, 5.0]], [1.0], [[0.0, 0.0]])
+    pace = NominalPlanner.ARRIVAL
+    assert way_out(out, grid, between, robot, robot, pace, 3.0, 0.2, 3.0) == aside
+    elsewhere = MovingCubes([[15.0, 5.0]], [1.0], [[0.0, 0.0]])
+    assert way_out(out, grid, elsewhere, robot, robot, pace, 3.0, 0.2, 3.0) == behind
+    assert way_out(out, grid, elsewhere, robot, robot, pace, 3.0, 0.2, 2.0) is None          # beyond reach
 
 
 def test_a_robot_waiting_where_a_cube_will_come_holds_out_of_its_way():
@@ -328,7 +343,7 @@ def test_a_robot_waiting_where_a_cube_will_come_holds_out_of_its_way():
     cmd = planner.command(x, 0.2)
     target = planner._hold_target
     assert cmd.status == 'no_goal' and abs(target[1] - 5.0) >= 1.0 and abs(target[0] - 10.0) <= 1.0
-    assert not coming.swept(target[None], *arrival(np.linalg.norm(target - [10, 5]), planner.ARRIVAL_SPEEDS,
+    assert not coming.swept(target[None], *arrival(np.linalg.norm(target - [10, 5]), planner.ARRIVAL,
                                                    planner.HOLD_SWEEP, stay=True), 0.5).any()
     np.testing.assert_allclose(cmd.u, planner.hold(x, target))
     planner.set_goal([10, 5])                       # holding at the goal: the same
