@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import clf
+from .moving import MovingCubes
 
 
 class OccupancyGrid:
@@ -346,6 +347,7 @@ class NominalPlanner:
     ARRIVAL = (0.5, 1.5, 1.0)      # a place d m away is reached between d / 1.5 and d / 0.5 + 1 s from now
     HOLD_SWEEP = 5.0               # s: a waiting robot holds out of where the cubes go in this time
     HOLD_REACH = 3.0               # m: and at most this far from where it would wait
+    EVADE_TIME = 2.5               # s: a robot that would meet a cube within this holds out of its way instead
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
                  goal_tolerance=0.5, approach_radius=2.0, seed=0, nominal='path_following', carrot_level=5.0,
@@ -363,7 +365,7 @@ class NominalPlanner:
         self.P = clf.lqr(model)                             # the hold and the carrot law: LQR with Q = I, R = I
         self.K = clf.lqr_gain(model, self.P)
         self.goal = None
-        self.moving, self._paths, self._hold_target, self._hold_due = None, None, None, False
+        self.moving, self._paths, self._hold_target, self._hold_due, self._hold_trapped = None, None, None, False, False
         self.route = self.route_points = self.path = None
         self.clearance_used = None
         self._retry_in = 0
@@ -511,6 +513,12 @@ class NominalPlanner:
             return NominalCommand(self.hold(x, self._hold_point(self.goal, p)), status, False)
         if self._stuck:
             return NominalCommand(self.hold(x, self._hold_point(p, p)), 'stuck', False)
+        if self._threatened(x, p):
+            target = self._hold_point(p, p)
+            if self._hold_target is not None or not self._hold_trapped:
+                if t is not None:
+                    self._best_t = t              # no progress expected meanwhile: the stall timer waits
+                return NominalCommand(self.hold(x, target), 'evading', False)
         replanned = False
         where = None if self.route is None else self.path.project(p)       # (arc length, distance), once a call
         if where is None or self._off_route(p, where[1]) > self.replan_distance or self._stalled(where[0], t) \
@@ -544,13 +552,25 @@ class NominalPlanner:
             self._hold_due = False
             grid, inflation = self._grid(self.plan_clearance), self.robot_radius + self.plan_clearance
             swept = swept_cells(grid, self._paths, p, self.ARRIVAL, self.HOLD_SWEEP, inflation, stay=True)
-            self._hold_target = None
+            self._hold_target, self._hold_trapped = None, False
             if swept[grid.cell_of(point)] or not flight_clear(self._paths, p, point, self.ARRIVAL,
                                                               self.HOLD_SWEEP, self.robot_radius):
                 cell = way_out(with_blocked(grid, swept), grid, self._paths, p, point, self.ARRIVAL,
                                self.HOLD_SWEEP, self.robot_radius, self.HOLD_REACH)
                 self._hold_target = None if cell is None else grid.centre(cell)
+                self._hold_trapped = cell is None
         return point if self._hold_target is None else self._hold_target
+
+    def _threatened(self, x, p):
+        """Whether the robot, keeping its velocity, meets a moving cube (grown by the clearance) within EVADE_TIME:
+        then it holds out of their way as a waiting robot does (_hold_point; 'evading'), not along its route,
+        which a robot as slow to turn as a cube is fast cannot fly out of the way in time."""
+        if self.moving is None:
+            return False
+        velocity = self.model.f(x)[list(self.model.position_index)]       # no input enters the positions' rate
+        paths = self._paths
+        relative = MovingCubes(paths.centers, paths.sizes, paths.velocities - velocity, paths.stamp)
+        return bool(relative.swept(p[None], 0.0, self.EVADE_TIME, self.robot_radius + self.plan_clearance).any())
 
     def _swept_ahead(self, p, s):
         """Whether a moving cube goes within SWEEP_CHECK where the route is, SWEEP_AHEAD m ahead of s (or of
