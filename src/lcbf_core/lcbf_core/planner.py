@@ -562,13 +562,13 @@ class NominalPlanner:
         return point if self._hold_target is None else self._hold_target
 
     def _threatened(self, x, p):
-        """Whether the robot, keeping its velocity, meets a moving cube (grown by the clearance) within EVADE_TIME:
+        """Whether the robot, keeping its velocity, meets a cube that moves (grown by the clearance) within EVADE_TIME:
         then it holds out of their way as a waiting robot does (_hold_point; 'evading'), not along its route,
         which a robot as slow to turn as a cube is fast cannot fly out of the way in time."""
         if self.moving is None:
             return False
+        paths = self._paths.subset(self._paths.velocities.any(axis=1))      # a still one: the route goes around
         velocity = self.model.f(x)[list(self.model.position_index)]       # no input enters the positions' rate
-        paths = self._paths
         relative = MovingCubes(paths.centers, paths.sizes, paths.velocities - velocity, paths.stamp)
         return bool(relative.swept(p[None], 0.0, self.EVADE_TIME, self.robot_radius + self.plan_clearance).any())
 

@@ -292,7 +292,7 @@ def test_a_route_goes_around_where_a_moving_cube_will_be_and_leaves_its_way_firs
     planner.set_goal([17, 5])
     x = planar.equilibrium([3, 5])
     assert planner.command(x, 0.0).replanned
-    head_on = MovingCubes([[6.0, 5.0]], [1.0], [[-1.0, 0.0]])
+    head_on = MovingCubes([[6.6, 5.0]], [1.0], [[-1.0, 0.0]])     # 2.6 s from meeting it: no evading yet
     planner.set_moving(head_on.still())            # frozen where it is: the route meets it on the way
     assert planner.command(x, 0.1).replanned
     assert swept_on_the_way(planner, head_on)
@@ -305,10 +305,14 @@ def test_a_route_goes_around_where_a_moving_cube_will_be_and_leaves_its_way_firs
     chasing = MovingCubes([[1.0, 5.0]], [1.0], [[0.5, 0.0]])      # slower than the robot: no detour
     planner.set_goal([17, 5])
     planner.set_moving(chasing)
-    assert planner.command(x, 0.5).replanned and planner.path.length == pytest.approx(14.0)
+    x_fast = x.copy()
+    x_fast[1] = 1.0                                               # flying on at 1 m/s: it will not meet it
+    assert planner.command(x_fast, 0.5).replanned and planner.path.length == pytest.approx(14.0)
     in_its_way = MovingCubes([[5.0, 5.0]], [1.0], [[-1.0, 0.0]])  # the robot is in its sweep already
     planner.set_moving(in_its_way)
-    assert planner.command(x, 0.6).replanned
+    x_up = x.copy()
+    x_up[3] = 1.5                                                 # leaving at 1.5 m/s: it will not meet it
+    assert planner.command(x_up, 0.6).replanned
     assert planner._clear_from > 0.0
     assert np.linalg.norm(planner.path.at(planner._clear_from) - [3, 5]) <= 1.5      # out of it, near by
     assert not swept_on_the_way(planner, in_its_way, planner._clear_from)
@@ -348,3 +352,23 @@ def test_a_robot_waiting_where_a_cube_will_come_holds_out_of_its_way():
     np.testing.assert_allclose(cmd.u, planner.hold(x, target))
     planner.set_goal([10, 5])                       # holding at the goal: the same
     assert planner.command(x, 0.3).status == 'at_goal' and planner._hold_target is not None
+
+
+def test_a_robot_flying_at_a_moving_cube_evades_it_and_not_a_still_one():
+    planar = models.get('planar_two_rotor')
+    world = CubeWorld(np.zeros((0, 2)), np.zeros(0), bounds=([0, 0], [20, 10]))
+    x = planar.equilibrium([5, 5])
+    x[1] = 1.0                                                     # flying +x at 1 m/s
+    for velocity, evades in (([-1.0, 0.0], True), ([0.0, 0.0], False), ([0.0, 1.0], False)):
+        planner = NominalPlanner(planar, world, plan_clearance=0.3)
+        planner.set_goal([17, 5])
+        cube = MovingCubes([[8.5, 5.0]], [1.0], [velocity])        # head-on: they meet in 1.2 s
+        if velocity[1]:
+            cube = MovingCubes([[10.0, 1.0]], [1.0], [velocity])   # crossing 5 m ahead, after the robot passed
+        planner.set_moving(cube)
+        cmd = planner.command(x, 0.0)
+        assert (cmd.status == 'evading') == evades
+        if evades:
+            target = planner._hold_target
+            assert abs(target[1] - 5.0) >= 1.0 and abs(target[0] - 5.0) <= 1.5          # aside, not ahead
+            np.testing.assert_allclose(cmd.u, planner.hold(x, target))
