@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from lcbf_core import CubeWorld
+from lcbf_core import filter as filter_module
 from lcbf_core.factory import make_filter, make_planner
 from lcbf_core.margin import BoxMargin
 from lcbf_core.moving import MovingCubes, MovingMargin, MovingTruth, frozen
@@ -124,6 +125,30 @@ def test_on_every_step_that_meets_the_moving_condition_the_true_h_keeps_it(case)
     assert len(deficits) > 300 and deficits.max() <= 1e-4, deficits.max()
     _, frozen = fly(case, frozen_cubes=True)     # the static filter, same updates: its steps break it
     assert frozen.max() > 1e-2, frozen.max()
+
+
+def test_the_switch_in_chunks_picks_what_evaluating_every_point_picks(monkeypatch):
+    config = load_config('config/uav3d_moving.yaml')
+    world = CubeWorld([[5.0, 6.2, 5.0], [8.0, 4.0, 5.5]], [1.0, 1.2], bounds=(np.zeros(3), np.full(3, 14.0)))
+    cubes = MovingCubes([[7.0, 7.5, 5.1], [9.0, 5.0, 3.5], [4.0, 3.0, 5.0]], [1.0, 1.0, 0.8],
+                        [[0.0, -0.5, 0.0], [-0.4, 0.0, 0.3], [0.3, 0.4, 0.0]])
+    planner = make_planner(config, world, seed=0)
+    planner.set_goal([12.5, 5.0, 5.0])
+    result = run_scenario(planner.model, world, make_filter(config, world), planner, [2.5, 5.0, 5.0],
+                          [12.5, 5.0, 5.0], 8.0, moving=MovingTruth(cubes, 0.1))
+    picks = {}
+    for chunk in (1, 10 ** 9):                     # the least pruning per call, and every point at once
+        monkeypatch.setattr(filter_module, 'SWITCH_CHUNK', chunk)
+        filt = make_filter(config, world)
+        steps = []
+        for i, (t, x, u_nom) in enumerate(zip(result.t, result.x, result.u_nom)):
+            if i % 10 == 0:
+                filt.set_moving(MovingCubes(result.moving[i], cubes.sizes, cubes.velocities, stamp=t))
+            out = filt.step(t, x, u_nom)
+            steps.append(np.r_[out.q, out.u])
+        picks[chunk] = np.array(steps)
+    assert len(result.t) > 300 and len(np.unique(picks[1][:, :3], axis=0)) > 20
+    np.testing.assert_array_equal(picks[1], picks[10 ** 9])
 
 
 def test_the_saturation_is_continuous_below_the_cap_and_the_margin_and_its_slope_is_its_derivative():
