@@ -34,6 +34,7 @@ class BoxMargin:
         off = np.abs(self.M - np.diag(np.diag(self.M))) / np.outer(d, d)
         self.coupling = float(off.max()) if self.k > 1 else 0.0
         self.is_diagonal = self.coupling <= DIAGONAL_TOLERANCE
+        self._scale = np.diag(self.M) * (1.0 - self.k * self.coupling)      # the closed form's weights
         maps, upper = [], []
         for pattern in itertools.product((0, 1, 2), repeat=self.k):   # 0 free, 1 lower, 2 upper
             free = [i for i, p in enumerate(pattern) if p == 0]
@@ -64,11 +65,11 @@ class BoxMargin:
         dq = np.atleast_2d(np.asarray(delta_q, dtype=float))
         if dq.shape[1] != self.k:
             raise ValueError(f'delta_q must be (K, {self.k}), got shape {dq.shape}')
-        hw = np.broadcast_to(np.asarray(half_width, dtype=float), dq.shape[:1])[:, None]
+        hw = np.asarray(half_width, dtype=float)
+        hw = (np.full(len(dq), float(hw)) if hw.ndim == 0 else hw)[:, None]
         if self.is_diagonal:
-            scale = np.diag(self.M) * (1.0 - self.k * self.coupling)
             p = np.maximum(np.abs(dq) - hw, 0.0)
-            return self.closed_form(dq, hw), scale * p * np.sign(dq)
+            return self.closed_form(dq, hw), self._scale * p * np.sign(dq)
         lo, hi = dq - hw, dq + hw
         c = np.where(self._upper[None], hi[:, None, :], lo[:, None, :])        # (K, S, k)
         z = np.einsum('sij,ksj->ksi', self._maps, c)
@@ -87,7 +88,7 @@ class BoxMargin:
         so scaling by (1 - k c) keeps it a lower bound.
         """
         p = np.maximum(np.abs(dq) - hw, 0.0)
-        return 0.5 * (p * p) @ np.diag(self.M) * (1.0 - self.k * self.coupling)
+        return 0.5 * (p * p) @ self._scale
 
 
 def safety_margin(delta_q, M, half_width):

@@ -115,11 +115,15 @@ class MovingMargin:
         self.margin = BoxMargin(M)
         self.b, self.eps, self.robot_radius, self.horizon = float(b), float(eps), float(robot_radius), float(horizon)
         self.lam = self.margin.lam
+        self._half_of = self._half = None
 
     def saturate(self, m):
         """(s(m), ds/dm): b (1 - exp(-m/b)) up to RAMP_FROM b, a line of slope exp(-RAMP_FROM) on to b at
         RAMP_TO b, b beyond."""
         u = np.asarray(m, float) / self.b
+        if np.all(u <= RAMP_FROM):                              # the curve alone: the usual case, in fewer steps
+            e = np.exp(-u)
+            return self.b * (1.0 - e), e
         slope = math.exp(-RAMP_FROM)
         curve = u <= RAMP_FROM
         e = np.exp(-np.minimum(u, RAMP_FROM))
@@ -129,8 +133,13 @@ class MovingMargin:
     def reach(self, c):
         """The margin below which s(m) < c, for each c: s increases to b at RAMP_TO b and stays there, so a cube
         whose margin is at least this cannot bring D under c (no s evaluated for it)."""
-        u = np.asarray(c, float) / self.b
         knee = 1.0 - math.exp(-RAMP_FROM)                          # s(RAMP_FROM b) / b
+        if np.ndim(c) == 0:                                        # the same, in floats: once per call below
+            u = float(c) / self.b
+            if u > 1.0:
+                return math.inf
+            return self.b * (-math.log1p(-max(u, 0.0)) if u <= knee else RAMP_FROM + (u - knee) / math.exp(-RAMP_FROM))
+        u = np.asarray(c, float) / self.b
         curve = -np.log1p(-np.minimum(np.maximum(u, 0.0), knee))
         ramp = RAMP_FROM + (u - knee) / math.exp(-RAMP_FROM)
         return self.b * np.where(u <= knee, curve, np.where(u <= 1.0, ramp, np.inf))
@@ -145,18 +154,24 @@ class MovingMargin:
         if moving is None or not len(moving):
             return D, rate
         centres = moving.at(t)
-        half = moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(moving.velocities, axis=1)
+        if self._half_of is not moving:                        # the grown half-edges, once per set of cubes
+            self._half_of = moving
+            self._half = moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(moving.velocities, axis=1)
+        half = self._half
         # First the cubes near the points' bounding box at all (the same bound, box to box).
         lo, hi = q.min(axis=0), q.max(axis=0)
         box_gap = np.maximum(np.maximum(lo - centres, centres - hi) - half[:, None], 0.0)
-        near = 0.5 * self.lam * np.einsum('nd,nd->n', box_gap, box_gap) < self.reach(D.max() + self.eps)
+        near = 0.5 * self.lam * np.einsum('nd,nd->n', box_gap, box_gap) < self.reach(float(D.max()) + self.eps)
         if not near.any():
             return D, rate
         centres, half, velocities = centres[near], half[near], moving.velocities[near]
         delta = centres[None] - q[:, None]                                          # (K, N, k)
-        gap = cube_gaps(delta, half[None, :, None])
-        lower = 0.5 * self.lam * np.einsum('knd,knd->kn', gap, gap)
-        rows, cols = np.nonzero(lower < self.reach(D + self.eps)[:, None])
+        if len(q) == 1:                                        # the box is the point: that was the same bound
+            rows, cols = np.zeros(len(centres), int), np.arange(len(centres))
+        else:
+            gap = cube_gaps(delta, half[None, :, None])
+            lower = 0.5 * self.lam * np.einsum('knd,knd->kn', gap, gap)
+            rows, cols = np.nonzero(lower < self.reach(D + self.eps)[:, None])
         if len(rows) and not with_rate:
             np.minimum.at(D, rows, self.saturate(self.margin(delta[rows, cols], half[cols]))[0] - self.eps)
         elif len(rows):
@@ -166,7 +181,7 @@ class MovingMargin:
             d_dt = slope * np.einsum('pd,pd->p', grad, velocities[cols])
             order = np.lexsort((value, rows))                    # per point, its least value first
             rows, value, d_dt = rows[order], value[order], d_dt[order]
-            first = np.r_[True, rows[1:] != rows[:-1]]
+            first = np.concatenate(([True], rows[1:] != rows[:-1]))
             rows, value, d_dt = rows[first], value[first], d_dt[first]
             lower = value < D[rows]
             D[rows[lower]], rate[rows[lower]] = value[lower], d_dt[lower]

@@ -82,7 +82,7 @@ def test_cubes_bounce_off_the_bounds():
 
 
 CASES = {   # start, goal, cube centre, velocity: a cube that crosses the route as the robot gets there, one
-            # that chases it from 2 m behind
+            # that chases it from 2 m behind (the moving-aware planner lets it pass: 25 s to the goal, not 8)
     'crossing': ([2.5, 5.0, 5.0], [12.5, 5.0, 5.0], [7.0, 7.5, 5.1], [0.0, -0.5, 0.0]),
     'chasing': ([3.0, 5.0, 5.0], [12.5, 5.0, 5.0], [1.0, 5.0, 5.0], [0.6, 0.0, 0.0]),
 }
@@ -100,7 +100,7 @@ def fly(case, frozen_cubes):
     filt, planner = make_filter(config, world), make_planner(config, world, seed=0)
     planner.set_goal(goal)
     dt = filt.switch_period
-    result = run_scenario(planner.model, world, filt, planner, start, goal, 20.0,
+    result = run_scenario(planner.model, world, filt, planner, start, goal, 40.0,
                           moving=MovingTruth(cubes, 0.1, frozen_cubes), control_period=dt)
 
     def true_h(x, q, t):
