@@ -22,7 +22,7 @@ from .qp import make_solver
 from .sim import rk4_step
 
 HOLD_ITERATIONS = 4          # re-solves of (18) with a tightened constraint per step; then infeasible
-SWITCH_CHUNK = 32           # lattice points whose D with the moving cubes the switch evaluates at a time
+SWITCH_CHUNK = 32           # lattice points whose D with the moving cubes the switch evaluates first (then x2)
 PREFETCH = 1.0               # m around the state whose D(q) a map update computes off the control path
 
 OK = 'ok'
@@ -281,13 +281,13 @@ class LyapunovCBFFilter:
             # whose static h is below the best h with the moving cubes found so far.  So the points go in chunks,
             # the best static h first, until the rest cannot win: the argmax of evaluating them all.
             could = could[np.argsort(-h.flat[could], kind='stable')]
-            static_h, best_h, done = h.flat[could], -np.inf, 0
+            static_h, best_h, done, chunk = h.flat[could], -np.inf, 0, SWITCH_CHUNK
             while done < len(could) and static_h[done] >= best_h:
-                part = could[done:done + SWITCH_CHUNK]
+                part = could[done:done + chunk]
                 q = (np.array(np.unravel_index(part, h.shape)).T + box.lo) * self.dq
                 D_moving = self.moving_margin(self.moving, q, t, D.flat[part], with_rate=False)[0]
                 h.flat[part] = np.where(D_moving > 0, D_moving - box.values.flat[part], -np.inf)
-                best_h, done = max(best_h, float(h.flat[part].max())), done + len(part)
+                best_h, done, chunk = max(best_h, float(h.flat[part].max())), done + len(part), 2 * chunk
             h.flat[could[done:]] = -np.inf
         best = np.argmax(h)
         if h.flat[best] == -np.inf:                   # the moving cubes leave no candidate
