@@ -6,7 +6,7 @@ they are at each 0.1 s update, --frozen).  Writes docs/results/moving.md and .js
 moving-aware runs have 0 collisions outside the boxed-in ones and >= 90% reach the goal in every row.
 
 Boxed in: a collision within 0.5 s of a step where no input in the box met the filter's condition
-(fallback_infeasible or hold_limited): a cube the robot could not outrun.
+(moving_infeasible, fallback_infeasible or hold_limited): a cube the robot could not outrun.
 """
 import json
 import os
