@@ -365,7 +365,8 @@ class NominalPlanner:
         self.P = clf.lqr(model)                             # the hold and the carrot law: LQR with Q = I, R = I
         self.K = clf.lqr_gain(model, self.P)
         self.goal = None
-        self.moving, self._paths, self._hold_target, self._hold_due, self._hold_trapped = None, None, None, False, False
+        self.moving, self._paths, self._movers = None, None, None
+        self._hold_target, self._hold_due, self._hold_trapped = None, False, False
         self.route = self.route_points = self.path = None
         self.clearance_used = None
         self._retry_in = 0
@@ -402,6 +403,8 @@ class NominalPlanner:
         self.moving = moving if moving is not None and len(moving) else None
         # The sweeps follow them as they will go: bouncing off the bounds, as the map server's and the sim's do.
         self._paths = None if self.moving is None else self.moving.bounced(self.world.bounds, self.HOLD_SWEEP)
+        # Those that move, for _threatened at every call (a still one: the route goes around it).
+        self._movers = None if self._paths is None else self._paths.subset(self._paths.velocities.any(axis=1))
         self._sweep_due = self.moving is not None
         self._hold_due = self.moving is not None     # _hold_point works it out again for these cubes
 
@@ -515,7 +518,7 @@ class NominalPlanner:
             return NominalCommand(self.hold(x, self._hold_point(p, p)), 'stuck', False)
         if self._threatened(x, p):
             target = self._hold_point(p, p)
-            if self._hold_target is not None or not self._hold_trapped:
+            if not self._hold_trapped:                # a way out of theirs, or none needed: hold there
                 if t is not None:
                     self._best_t = t              # no progress expected meanwhile: the stall timer waits
                 return NominalCommand(self.hold(x, target), 'evading', False)
@@ -567,7 +570,7 @@ class NominalPlanner:
         which a robot as slow to turn as a cube is fast cannot fly out of the way in time."""
         if self.moving is None:
             return False
-        paths = self._paths.subset(self._paths.velocities.any(axis=1))      # a still one: the route goes around
+        paths = self._movers
         velocity = self.model.f(x)[list(self.model.position_index)]       # no input enters the positions' rate
         relative = MovingCubes(paths.centers, paths.sizes, paths.velocities - velocity, paths.stamp)
         return bool(relative.swept(p[None], 0.0, self.EVADE_TIME, self.robot_radius + self.plan_clearance).any())
