@@ -153,38 +153,41 @@ class MovingMargin:
         D, rate = np.array(below, float), np.zeros(len(q))
         if moving is None or not len(moving):
             return D, rate
-        centres = moving.at(t)
+        centres, velocities = moving.at(t), moving.velocities
         if self._half_of is not moving:                        # the grown half-edges, once per set of cubes
             self._half_of = moving
-            self._half = moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(moving.velocities, axis=1)
+            self._half = moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(velocities, axis=1)
         half = self._half
-        # First the cubes near the points' bounding box at all (the same bound, box to box).
-        lo, hi = q.min(axis=0), q.max(axis=0)
-        box_gap = np.maximum(np.maximum(lo - centres, centres - hi) - half[:, None], 0.0)
-        near = 0.5 * self.lam * np.einsum('nd,nd->n', box_gap, box_gap) < self.reach(float(D.max()) + self.eps)
-        if not near.any():
-            return D, rate
-        centres, half, velocities = centres[near], half[near], moving.velocities[near]
+        if len(q) > 1:
+            # First the cubes near the points' bounding box at all (the same bound, box to box; for one point
+            # it is the bound below).
+            lo, hi = q.min(axis=0), q.max(axis=0)
+            box_gap = np.maximum(np.maximum(lo - centres, centres - hi) - half[:, None], 0.0)
+            near = 0.5 * self.lam * np.einsum('nd,nd->n', box_gap, box_gap) < self.reach(float(D.max()) + self.eps)
+            if not near.any():
+                return D, rate
+            centres, half, velocities = centres[near], half[near], velocities[near]
         delta = centres[None] - q[:, None]                                          # (K, N, k)
-        if len(q) == 1:                                        # the box is the point: that was the same bound
-            rows, cols = np.zeros(len(centres), int), np.arange(len(centres))
-        else:
-            gap = cube_gaps(delta, half[None, :, None])
-            lower = 0.5 * self.lam * np.einsum('knd,knd->kn', gap, gap)
-            rows, cols = np.nonzero(lower < self.reach(D + self.eps)[:, None])
-        if len(rows) and not with_rate:
-            np.minimum.at(D, rows, self.saturate(self.margin(delta[rows, cols], half[cols]))[0] - self.eps)
-        elif len(rows):
+        gap = cube_gaps(delta, half[None, :, None])
+        reach = self.reach(float(D[0]) + self.eps) if len(q) == 1 else self.reach(D + self.eps)[:, None]
+        rows, cols = np.nonzero(0.5 * self.lam * np.einsum('knd,knd->kn', gap, gap) < reach)
+        if not len(rows):
+            return D, rate
+        value = np.full(gap.shape[:2], np.inf)                 # per point and cube: s(m) - eps where it may count
+        if with_rate:
             m, grad = self.margin.with_gradient(delta[rows, cols], half[cols])
-            s, slope = self.saturate(m)
-            value = s - self.eps
-            d_dt = slope * np.einsum('pd,pd->p', grad, velocities[cols])
-            order = np.lexsort((value, rows))                    # per point, its least value first
-            rows, value, d_dt = rows[order], value[order], d_dt[order]
-            first = np.concatenate(([True], rows[1:] != rows[:-1]))
-            rows, value, d_dt = rows[first], value[first], d_dt[first]
-            lower = value < D[rows]
-            D[rows[lower]], rate[rows[lower]] = value[lower], d_dt[lower]
+        else:
+            m = self.margin(delta[rows, cols], half[cols])
+        s, slope = self.saturate(m)
+        value[rows, cols] = s - self.eps
+        nearest = value.argmin(axis=1)                          # per point, its least value (the first cube on ties)
+        least = value[np.arange(len(q)), nearest]
+        lower = least < D
+        D[lower] = least[lower]
+        if with_rate:
+            d_dt = np.zeros(gap.shape[:2])                      # dD/dt = s'(m) grad m . v of that cube
+            d_dt[rows, cols] = slope * np.einsum('pd,pd->p', grad, velocities[cols])
+            rate[lower] = d_dt[lower, nearest[lower]]
         return D, rate
 
 
