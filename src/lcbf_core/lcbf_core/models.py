@@ -140,10 +140,11 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
     """
 
     def f(x):
+        _, vx, thx, wx, _, vy, thy, wy, _, vz = np.asarray(x).tolist()     # floats: RK4 calls this 4 times
         return np.array([
-            x[1], gravity * np.tan(x[2]), -k1 * x[2] + x[3], -k0 * x[2],   # (24a), (24b)
-            x[5], gravity * np.tan(x[6]), -k1 * x[6] + x[7], -k0 * x[6],   # (24c), (24d)
-            x[9], -gravity,                                                # (24e)
+            vx, gravity * np.tan(thx), -k1 * thx + wx, -k0 * thx,   # (24a), (24b)
+            vy, gravity * np.tan(thy), -k1 * thy + wy, -k0 * thy,   # (24c), (24d)
+            vz, -gravity,                                            # (24e)
         ])
 
     g_matrix = np.zeros((10, 3))
