@@ -22,7 +22,6 @@ from .qp import make_solver
 from .sim import rk4_step
 
 HOLD_ITERATIONS = 4          # re-solves of (18) with a tightened constraint per step; then infeasible
-SWITCH_CHUNK = 32           # lattice points whose D with the moving cubes the switch evaluates first (then x2)
 PREFETCH = 1.0               # m around the state whose D(q) a map update computes off the control path
 
 OK = 'ok'
@@ -275,20 +274,10 @@ class LyapunovCBFFilter:
             D_active = self._active_D(t)[0]
             if D_active > 0:
                 h_active = D_active - self.lattice.V_at(x, self.active * self.dq)
-        could = np.flatnonzero(h > h_active) if self.moving is not None else ()
-        if len(could):
-            # Moving cubes only lower D: a point whose static h is not above the active one's cannot win, nor one
-            # whose static h is below the best h with the moving cubes found so far.  So the points go in chunks,
-            # the best static h first, until the rest cannot win: the argmax of evaluating them all.
-            could = could[np.argsort(-h.flat[could], kind='stable')]
-            static_h, best_h, done, chunk = h.flat[could], -np.inf, 0, SWITCH_CHUNK
-            while done < len(could) and static_h[done] >= best_h:
-                part = could[done:done + chunk]
-                q = (np.array(np.unravel_index(part, h.shape)).T + box.lo) * self.dq
-                D_moving = self.moving_margin(self.moving, q, t, D.flat[part], with_rate=False)[0]
-                h.flat[part] = np.where(D_moving > 0, D_moving - box.values.flat[part], -np.inf)
-                best_h, done, chunk = max(best_h, float(h.flat[part].max())), done + len(part), 2 * chunk
-            h.flat[could[done:]] = -np.inf
+        if self.moving is not None:
+            # Moving cubes only lower D: the points whose static h is not above the active one's cannot win.
+            D_moving = self.moving_margin.on_lattice(self.moving, box.lo, box.hi, self.dq, t, D, where=h > h_active)
+            h = np.where(candidates & (D_moving > 0), D_moving - box.values, -np.inf)
         best = np.argmax(h)
         if h.flat[best] == -np.inf:                   # the moving cubes leave no candidate
             return False

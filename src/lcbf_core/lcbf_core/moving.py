@@ -117,6 +117,20 @@ class MovingMargin:
         self.lam = self.margin.lam
         self._half_of = self._half = None
 
+    def _grown(self, moving):
+        """The half-edges grown by the robot radius and |v| horizon (N,), worked out once per set of cubes."""
+        if self._half_of is not moving:
+            self._half_of = moving
+            self._half = moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(moving.velocities,
+                                                                                               axis=1)
+        return self._half
+
+    def _near(self, centres, half, lo, hi, below):
+        """Which cubes (centres (N, k), grown half-edges (N,)) can bring D under `below` anywhere in the box lo..hi
+        of positions: 0.5 lam |gap|^2 bounds m from below, box to box."""
+        gap = np.maximum(np.maximum(lo - centres, centres - hi) - half[:, None], 0.0)
+        return 0.5 * self.lam * np.einsum('nd,nd->n', gap, gap) < self.reach(below + self.eps)
+
     def saturate(self, m):
         """(s(m), ds/dm): b (1 - exp(-m/b)) up to RAMP_FROM b, a line of slope exp(-RAMP_FROM) on to b at
         RAMP_TO b, b beyond."""
@@ -154,16 +168,11 @@ class MovingMargin:
         if moving is None or not len(moving):
             return D, rate
         centres, velocities = moving.at(t), moving.velocities
-        if self._half_of is not moving:                        # the grown half-edges, once per set of cubes
-            self._half_of = moving
-            self._half = moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(velocities, axis=1)
-        half = self._half
+        half = self._grown(moving)
         if len(q) > 1:
             # First the cubes near the points' bounding box at all (the same bound, box to box; for one point
             # it is the bound below).
-            lo, hi = q.min(axis=0), q.max(axis=0)
-            box_gap = np.maximum(np.maximum(lo - centres, centres - hi) - half[:, None], 0.0)
-            near = 0.5 * self.lam * np.einsum('nd,nd->n', box_gap, box_gap) < self.reach(float(D.max()) + self.eps)
+            near = self._near(centres, half, q.min(axis=0), q.max(axis=0), float(D.max()))
             if not near.any():
                 return D, rate
             centres, half, velocities = centres[near], half[near], velocities[near]
@@ -189,6 +198,35 @@ class MovingMargin:
             d_dt[rows, cols] = slope * np.einsum('pd,pd->p', grad, velocities[cols])
             rate[lower] = d_dt[lower, nearest[lower]]
         return D, rate
+
+    def on_lattice(self, moving, lo, hi, dq, t, below, where=None):
+        """D on the lattice box lo..hi (indices (k,), step dq) at time t: `below` (the static D, of the box's
+        shape) where the moving cubes do not bring it under.  D alone, for the switch.  s is non-decreasing, so
+        the least s(m_i) - eps is s of the least m_i: one saturate for the box.  For a diagonal M, m (16) is a sum
+        of one term per axis, so it is worked out on the axes and summed by broadcasting; otherwise point by
+        point (__call__), at the points `where` (a mask of the box; default all) only."""
+        D = np.array(below, float)
+        if moving is None or not len(moving):
+            return D
+        if not self.margin.is_diagonal:
+            mask = np.ones(D.shape, bool) if where is None else where
+            q = (np.argwhere(mask) + lo) * dq
+            D[mask] = self(moving, q, t, D[mask], with_rate=False)[0]
+            return D
+        centres, half = moving.at(t), self._grown(moving)
+        near = self._near(centres, half, np.asarray(lo) * dq, np.asarray(hi) * dq, float(D.max()))
+        if not near.any():
+            return D
+        centres, half = centres[near], half[near]
+        k = len(lo)
+        least = 0.0                                    # (N, box): m of each near cube at each point
+        for d in range(k):
+            p = np.maximum(np.abs(centres[:, d, None] - np.arange(lo[d], hi[d] + 1) * dq) - half[:, None], 0.0)  # (13)
+            shape = [len(half)] + [1] * k
+            shape[d + 1] = p.shape[1]
+            least = least + (0.5 * self.margin.scale[d] * p * p).reshape(shape)                            # (16)
+        least = least.min(axis=0)
+        return np.minimum(D, self.saturate(least)[0] - self.eps)
 
 
 def joined(*parts):

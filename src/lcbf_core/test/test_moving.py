@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from lcbf_core import CubeWorld
-from lcbf_core import filter as filter_module
 from lcbf_core.factory import make_filter, make_planner
 from lcbf_core.margin import BoxMargin
 from lcbf_core.moving import MovingCubes, MovingMargin, MovingTruth, frozen
@@ -127,28 +126,28 @@ def test_on_every_step_that_meets_the_moving_condition_the_true_h_keeps_it(case)
     assert frozen.max() > 1e-2, frozen.max()
 
 
-def test_the_switch_in_chunks_picks_what_evaluating_every_point_picks(monkeypatch):
-    config = load_config('config/uav3d_moving.yaml')
-    world = CubeWorld([[5.0, 6.2, 5.0], [8.0, 4.0, 5.5]], [1.0, 1.2], bounds=(np.zeros(3), np.full(3, 14.0)))
-    cubes = MovingCubes([[7.0, 7.5, 5.1], [9.0, 5.0, 3.5], [4.0, 3.0, 5.0]], [1.0, 1.0, 0.8],
-                        [[0.0, -0.5, 0.0], [-0.4, 0.0, 0.3], [0.3, 0.4, 0.0]])
-    planner = make_planner(config, world, seed=0)
-    planner.set_goal([12.5, 5.0, 5.0])
-    result = run_scenario(planner.model, world, make_filter(config, world), planner, [2.5, 5.0, 5.0],
-                          [12.5, 5.0, 5.0], 8.0, moving=MovingTruth(cubes, 0.1))
-    picks = {}
-    for chunk in (1, 10 ** 9):                     # the least pruning per call, and every point at once
-        monkeypatch.setattr(filter_module, 'SWITCH_CHUNK', chunk)
-        filt = make_filter(config, world)
-        steps = []
-        for i, (t, x, u_nom) in enumerate(zip(result.t, result.x, result.u_nom)):
-            if i % 10 == 0:
-                filt.set_moving(MovingCubes(result.moving[i], cubes.sizes, cubes.velocities, stamp=t))
-            out = filt.step(t, x, u_nom)
-            steps.append(np.r_[out.q, out.u])
-        picks[chunk] = np.array(steps)
-    assert len(result.t) > 300 and len(np.unique(picks[1][:, :3], axis=0)) > 20
-    np.testing.assert_array_equal(picks[1], picks[10 ** 9])
+@pytest.mark.parametrize('k', [2, 3])
+@pytest.mark.parametrize('M', [COUPLED, np.diag([2.0, 1.5, 1.0])], ids=['coupled', 'diagonal'])
+def test_D_on_the_lattice_box_is_brute_force_at_every_point(M, k):
+    """The switch's D over a lattice box (on_lattice: per-axis sums for a diagonal M, point by point otherwise)
+    against brute force, with cubes near, across and far from the box, some of them still."""
+    M = M[:k, :k]
+    rng = np.random.default_rng(k)
+    cubes = MovingCubes(rng.uniform(-2, 6, (8, k)), rng.uniform(0.5, 2.0, 8), rng.uniform(-1, 1, (8, k)), stamp=0.3)
+    cubes.velocities[0] = 0.0
+    mm = MovingMargin(M, 1.5, 1e-3, 0.2, 0.6)
+    lo, hi, dq, t = np.full(k, 3), np.array([12, 9, 14][:k]), 0.2, 1.1
+    below = rng.uniform(0.2, 1.5, tuple(hi - lo + 1)) - 1e-3
+    q = (np.argwhere(np.ones(below.shape, bool)) + lo) * dq
+    expected = brute_D(M, 1.5, 1e-3, 0.2, cubes, q, t, below.ravel(), 0.6).reshape(below.shape)
+    D = mm.on_lattice(cubes, lo, hi, dq, t, below)
+    np.testing.assert_allclose(D, expected, rtol=0, atol=1e-12)
+    assert np.mean(D < below) > 0.3                               # the cubes do lower D over much of the box
+    where = rng.uniform(size=below.shape) < 0.5                    # the points the switch needs, for a coupled M
+    D = mm.on_lattice(cubes, lo, hi, dq, t, below, where=where)
+    np.testing.assert_allclose(D[where], expected[where], rtol=0, atol=1e-12)
+    assert mm.on_lattice(None, lo, hi, dq, t, below) is not below and np.array_equal(
+        mm.on_lattice(None, lo, hi, dq, t, below), below)
 
 
 def test_the_saturation_is_continuous_below_the_cap_and_the_margin_and_its_slope_is_its_derivative():
