@@ -1,5 +1,5 @@
 """D(q) = min(b, min_obs m(q_obs - q)) - eps, eq. (11), cached per lattice point; with the bounds as
-walls (CubeWorld.walls) their margin (margin.wall_margin) enters the min too.
+walls (CubeWorld.walls) their margin (margin.BoxMargin.walls) enters the min too.
 
 D depends on the map only, so it is computed once per lattice point, lazily,
 and kept in chunks of CHUNK^k points keyed by chunk index.  Only cubes whose
@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .margin import BoxMargin, wall_margin
+from .margin import BoxMargin
 
 CHUNK = 16
 # A map change of more cubes than this clears the whole cache instead of cube by cube: the points
@@ -76,7 +76,7 @@ class DCache:
                 cols = np.fromiter(itertools.chain.from_iterable(near), int, counts.sum())
                 np.minimum.at(D, rows, self.margin(world.centers[cols] - q[rows], half[cols]))
         if world.walls:
-            D = np.minimum(D, wall_margin(q, *world.bounds, self.M, self.robot_radius))
+            D = np.minimum(D, self.margin.walls(q, *world.bounds, self.robot_radius))
         self.points_computed += len(q)
         return np.minimum(D, self.b) - self.eps
 

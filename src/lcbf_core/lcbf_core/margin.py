@@ -34,7 +34,7 @@ class BoxMargin:
         off = np.abs(self.M - np.diag(np.diag(self.M))) / np.outer(d, d)
         self.coupling = float(off.max()) if self.k > 1 else 0.0
         self.is_diagonal = self.coupling <= DIAGONAL_TOLERANCE
-        self._scale = np.diag(self.M) * (1.0 - self.k * self.coupling)      # the closed form's weights
+        self.scale = np.diag(self.M) * (1.0 - self.k * self.coupling)      # the closed form's weights
         maps, upper = [], []
         for pattern in itertools.product((0, 1, 2), repeat=self.k):   # 0 free, 1 lower, 2 upper
             free = [i for i, p in enumerate(pattern) if p == 0]
@@ -53,6 +53,7 @@ class BoxMargin:
         self.lam = float(np.linalg.eigvalsh(self.M)[0])
         if self.is_diagonal:
             self.lam = min(self.lam, (1.0 - self.k * self.coupling) * float(np.diag(self.M).min()))
+        self._wall_weights = np.tile(np.diag(np.linalg.inv(self.M)), 2)         # (M^-1)_ii per face, for walls()
 
     def __call__(self, delta_q, half_width):
         """m(dq) (K,) for dq (K, k) and half_width float or (K,)."""
@@ -69,7 +70,7 @@ class BoxMargin:
         hw = (np.full(len(dq), float(hw)) if hw.ndim == 0 else hw)[:, None]
         if self.is_diagonal:
             p = np.maximum(np.abs(dq) - hw, 0.0)
-            return self.closed_form(dq, hw), self._scale * p * np.sign(dq)
+            return self.closed_form(dq, hw), self.scale * p * np.sign(dq)
         lo, hi = dq - hw, dq + hw
         c = np.where(self._upper[None], hi[:, None, :], lo[:, None, :])        # (K, S, k)
         z = np.einsum('sij,ksj->ksi', self._maps, c)
@@ -88,7 +89,16 @@ class BoxMargin:
         so scaling by (1 - k c) keeps it a lower bound.
         """
         p = np.maximum(np.abs(dq) - hw, 0.0)
-        return 0.5 * (p * p) @ self._scale
+        return 0.5 * (p * p) @ self.scale
+
+    def walls(self, q, lo, hi, radius):
+        """m over the bounds as walls (K,): the least 0.5 z'Mz that puts a robot of `radius` at q (K, k) + z
+        on or past a face of the box lo..hi (docs/safety.md).  For the face x_i >= lo_i + r the distance is
+        d = q_i - lo_i - r, and min 0.5 z'Mz over z_i <= -d is 0.5 d^2 / (M^-1)_ii; 0 where d <= 0 (q itself
+        is too close to the face)."""
+        q = np.atleast_2d(np.asarray(q, float))
+        d = np.concatenate([q - (np.asarray(lo) + radius), (np.asarray(hi) - radius) - q], axis=1)     # (K, 2k)
+        return np.where(d > 0, 0.5 * d ** 2 / self._wall_weights, 0.0).min(axis=1)
 
 
 def safety_margin(delta_q, M, half_width):
@@ -97,15 +107,3 @@ def safety_margin(delta_q, M, half_width):
     delta_q (K, k), M (k, k) SPD, half_width float or (K,); returns (K,).
     """
     return BoxMargin(M)(delta_q, half_width)
-
-
-def wall_margin(q, lo, hi, M, radius):
-    """m over the bounds as walls (K,): the least 0.5 z'Mz that puts a robot of `radius` at q (K, k) + z
-    on or past a face of the box lo..hi (docs/safety.md).  For the face x_i >= lo_i + r the distance is
-    d = q_i - lo_i - r, and min 0.5 z'Mz over z_i <= -d is 0.5 d^2 / (M^-1)_ii; 0 where d <= 0 (q itself
-    is too close to the face)."""
-    q = np.atleast_2d(np.asarray(q, float))
-    d = np.concatenate([q - (np.asarray(lo) + radius), (np.asarray(hi) - radius) - q], axis=1)     # (K, 2k)
-    m_inv = np.tile(np.diag(np.linalg.inv(check_spd(M, 'M'))), 2)
-    return np.where(d > 0, 0.5 * d ** 2 / m_inv, 0.0).min(axis=1)
-

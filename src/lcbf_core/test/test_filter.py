@@ -169,7 +169,7 @@ def test_wall_margin_is_the_numerical_minimum_over_the_half_spaces(k):
     """0.5 d^2 / (M^-1)_ii (docs/safety.md) against SLSQP's minimum of 0.5 z'Mz over each face's half-space."""
     from scipy.optimize import minimize
 
-    from lcbf_core.margin import wall_margin
+    from lcbf_core.margin import BoxMargin
     rng = np.random.default_rng(k)
     lo, hi, radius = np.zeros(k), np.full(k, 4.0), 0.2
     for _ in range(10):
@@ -186,8 +186,8 @@ def test_wall_margin_is_the_numerical_minimum_over_the_half_spaces(k):
                 res = minimize(lambda z: 0.5 * z @ M @ z, start, constraints=[con], method='SLSQP',
                                options={'ftol': 1e-14, 'maxiter': 500})
                 best = min(best, res.fun)
-        assert wall_margin(q, lo, hi, M, radius)[0] == pytest.approx(best, rel=1e-6, abs=1e-10)
-    assert wall_margin(np.full(k, 0.1), lo, hi, np.eye(k), radius)[0] == 0.0      # too close to a face
+        assert BoxMargin(M).walls(q, lo, hi, radius)[0] == pytest.approx(best, rel=1e-6, abs=1e-10)
+    assert BoxMargin(np.eye(k)).walls(np.full(k, 0.1), lo, hi, radius)[0] == 0.0      # too close to a face
 
 
 @pytest.mark.parametrize('walls', [True, False])
