@@ -107,7 +107,7 @@ class LyapunovCBFFilter:
         self.moving, self._recent_D = None, {}
         self.moving_margin = MovingMargin(self.M, self.b, self.eps, float(robot_radius),
                                           non_negative('moving_horizon', moving_horizon))
-        self._solve = make_solver(qp_solver, model.m)
+        self._prepare_qp = make_solver(qp_solver, model.m)
         self.active = None          # lattice index (k,) of q_j
         self.last_switch = None
         self.n_candidates = 0
@@ -220,17 +220,18 @@ class LyapunovCBFFilter:
         h_robust = h - self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance())) \
             if self.noise_margin else h
         beta = -self.gamma * h_robust - Lf
-        u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)   # (18)
+        solve = self._prepare_qp(u_nom, a, self.model.u_min, self.model.u_max)
+        u, feasible = solve(beta)                                           # (18)
         if not feasible:
             return None
         status = OK
         if self.enforce_over_hold:
-            u, status = self._hold(x, q, h, h - h_robust, u_nom, a, beta, u, D_next)
+            u, status = self._hold(x, q, h, h - h_robust, solve, a, beta, u, D_next)
         if status == HOLD_LIMITED and D_rate != 0.0:
             return None
         return u, float(a @ u + Lf + self.gamma * h), status               # (18)'s own residual
 
-    def _hold(self, x, q, h, margin, u_nom, a, beta, u, D_next):
+    def _hold(self, x, q, h, margin, solve, a, beta, u, D_next):
         """Keep h_j - margin >= (1 - gamma dt) (h - margin) at the model's state one switch period ahead under
         the held u, the integrated form of (18) (docs/safety.md), by tightening (18): along the hold
         d h_j / d(a'u) is dt to first order, so a deficit e asks for a'u larger by e / dt.  Returns (u, 'ok');
@@ -246,7 +247,7 @@ class LyapunovCBFFilter:
             if tries == HOLD_ITERATIONS:
                 break
             beta = max(beta, float(a @ u)) + deficit / dt
-            u, feasible = self._solve(u_nom, a, beta, self.model.u_min, self.model.u_max)
+            u, feasible = solve(beta)
             if not feasible:
                 break
         return clf.lqr_law(self.model, self.K_lqr, x, q), HOLD_LIMITED

@@ -20,32 +20,54 @@ def _box(v, lo, hi):
     return np.minimum(np.maximum(v, lo), hi)
 
 
+class HalfSpaceQP:
+    """(18) for one u_nom and a, for any beta (solve): the exact closed form.  The hold solves it again with a
+    larger beta, so a'u(lam) at the breakpoints is kept as it is first worked out; the numbers are the same."""
+
+    def __init__(self, u_nom, a, u_min, u_max):
+        self.u_nom, self.a, self.u_min, self.u_max = u_nom, a, u_min, u_max
+        self.u0 = _box(u_nom, u_min, u_max)
+        self.value0 = a @ self.u0
+        self.best = self.top = self._lams = None
+        self._values = []
+
+    def solve(self, beta):
+        """(u, feasible); when infeasible, the box point that maximises a'u (the least violating input)."""
+        if self.value0 >= beta:
+            return self.u0, True
+        if self.best is None:
+            self.best = np.where(self.a > 0, self.u_max, np.where(self.a < 0, self.u_min, self.u0))   # max a'u
+            self.top = self.a @ self.best
+        if self.top < beta:
+            return self.best, False
+        u_nom, a, u_min, u_max = self.u_nom, self.a, self.u_min, self.u_max
+        if self._lams is None:
+            # Breakpoints where coordinate i of u_nom + lam a crosses u_min_i or u_max_i (a repeated one changes
+            # nothing).
+            moving = a != 0
+            am = a[moving]
+            crossings = np.concatenate([(u_min[moving] - u_nom[moving]) / am, (u_max[moving] - u_nom[moving]) / am])
+            self._lams = np.sort(crossings[crossings > 0]).tolist()
+        lo_lam, lo_val = 0.0, float(self.value0)
+        for i, lam in enumerate(self._lams):
+            if i == len(self._values):
+                self._values.append(float(a @ _box(u_nom + lam * a, u_min, u_max)))
+            val = self._values[i]
+            if val >= beta:
+                # Linear on [lo_lam, lam]: slope is the sum of a_i^2 over coordinates still free there.
+                lam_star = lo_lam + (beta - lo_val) * (lam - lo_lam) / (val - lo_val)
+                return _box(u_nom + lam_star * a, u_min, u_max), True
+            lo_lam, lo_val = lam, val
+        return self.best, True   # past the last breakpoint u(lam) = best, and a'best >= beta
+
+
 def solve_closed_form(u_nom, a, beta, u_min, u_max):
     """Exact solution of (18) with one constraint; returns (u, feasible).
 
     u_nom, a, u_min, u_max (m,), beta float.  When infeasible, returns the box
     point that maximises a'u (the least violating input) and False.
     """
-    u0 = _box(u_nom, u_min, u_max)
-    if a @ u0 >= beta:
-        return u0, True
-    best = np.where(a > 0, u_max, np.where(a < 0, u_min, u0))
-    if a @ best < beta:
-        return best, False
-    # Breakpoints where coordinate i of u_nom + lam a crosses u_min_i or u_max_i (a repeated one changes nothing).
-    moving = a != 0
-    am = a[moving]
-    crossings = np.concatenate([(u_min[moving] - u_nom[moving]) / am, (u_max[moving] - u_nom[moving]) / am])
-    lams = np.sort(crossings[crossings > 0])
-    lo_lam, lo_val = 0.0, float(a @ u0)
-    for lam in lams.tolist():
-        val = float(a @ _box(u_nom + lam * a, u_min, u_max))
-        if val >= beta:
-            # Linear on [lo_lam, lam]: slope is the sum of a_i^2 over coordinates still free there.
-            lam_star = lo_lam + (beta - lo_val) * (lam - lo_lam) / (val - lo_val)
-            return _box(u_nom + lam_star * a, u_min, u_max), True
-        lo_lam, lo_val = lam, val
-    return best, True   # past the last breakpoint u(lam) = best, and a'best >= beta
+    return HalfSpaceQP(u_nom, a, u_min, u_max).solve(beta)
 
 
 class ProxsuiteQP:
@@ -84,15 +106,18 @@ class ProxsuiteQP:
 
 
 def make_solver(name, m):
-    """A function (u_nom, a, beta, u_min, u_max) -> (u, feasible) for backend 'closed_form' or 'proxsuite'."""
+    """For backend 'closed_form' or 'proxsuite', a function (u_nom, a, u_min, u_max) -> solve, where solve(beta)
+    -> (u, feasible) is (18) for that nominal and constraint row."""
     if name == 'closed_form':
-        return solve_closed_form
+        return lambda u_nom, a, u_min, u_max: HalfSpaceQP(u_nom, a, u_min, u_max).solve
     if name == 'proxsuite':
         backend = ProxsuiteQP(m)
 
-        def solve(u_nom, a, beta, u_min, u_max):
-            if max_constraint_value(a, u_min, u_max) < beta:
-                return np.where(a > 0, u_max, u_min), False
-            return backend.solve(u_nom, a, beta, u_min, u_max)
-        return solve
+        def prepare(u_nom, a, u_min, u_max):
+            def solve(beta):
+                if max_constraint_value(a, u_min, u_max) < beta:
+                    return np.where(a > 0, u_max, u_min), False
+                return backend.solve(u_nom, a, beta, u_min, u_max)
+            return solve
+        return prepare
     raise ValueError(f"qp_solver must be 'closed_form' or 'proxsuite', got {name!r}")

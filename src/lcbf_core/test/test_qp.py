@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from lcbf_core.qp import ProxsuiteQP, make_solver, max_constraint_value, solve_closed_form
+from lcbf_core.qp import HalfSpaceQP, ProxsuiteQP, make_solver, max_constraint_value, solve_closed_form
 
 
 def random_instance(rng):
@@ -59,6 +59,22 @@ def test_closed_form_matches_proxsuite_on_10k_instances():
           f'{proxsuite_failed} left to bisection')
 
 
+def test_one_problem_solved_for_several_betas_is_each_solved_afresh():
+    """The hold re-solves (18) with larger beta from the breakpoints kept by HalfSpaceQP: the same numbers as a
+    fresh solve (and as bisection), in any order of beta."""
+    rng = np.random.default_rng(2)
+    for _ in range(2000):
+        u_nom, a, beta, u_min, u_max = random_instance(rng)
+        qp = HalfSpaceQP(u_nom, a, u_min, u_max)
+        top = max_constraint_value(a, u_min, u_max)
+        for b in rng.permutation(np.r_[beta, np.linspace(beta, top + 0.1, 4), top]):
+            u, feasible = qp.solve(b)
+            fresh, fresh_feasible = solve_closed_form(u_nom, a, b, u_min, u_max)
+            assert feasible == fresh_feasible and np.array_equal(u, fresh)
+            if feasible:
+                np.testing.assert_allclose(u, bisection_reference(u_nom, a, b, u_min, u_max), atol=1e-9)
+
+
 def test_closed_form_is_optimal_against_perturbations():
     rng = np.random.default_rng(1)
     for _ in range(500):
@@ -86,11 +102,11 @@ def test_unconstrained_is_clip_of_nominal():
 
 
 def test_proxsuite_backend_is_selectable():
-    solve = make_solver('proxsuite', 2)
-    u, feasible = solve(np.zeros(2), np.array([1.0, 1.0]), 1.0, -np.ones(2), np.ones(2))
+    solve = make_solver('proxsuite', 2)(np.zeros(2), np.array([1.0, 1.0]), -np.ones(2), np.ones(2))
+    u, feasible = solve(1.0)
     assert feasible
     np.testing.assert_allclose(u, [0.5, 0.5], atol=1e-7)
-    _, feasible = solve(np.zeros(2), np.array([1.0, 1.0]), 3.0, -np.ones(2), np.ones(2))
+    _, feasible = solve(3.0)
     assert not feasible
     with pytest.raises(ValueError, match='qp_solver'):
         make_solver('cvxpy', 2)
