@@ -50,6 +50,7 @@ class DCache:
         self.reach = float(np.sqrt(2.0 * self.b / self.lam))
         self.max_chunks = max_chunks
         self._chunks = OrderedDict()
+        self._last = None             # ((lo, hi), D) of the last lookup: the robot's box stays for ~10 steps
         self.points_computed = 0
 
     def compute(self, q, world=None):
@@ -104,7 +105,11 @@ class DCache:
         return chunk
 
     def lookup(self, lo, hi):
-        """D on the lattice box lo..hi (inclusive), computing the points not cached yet."""
+        """D on the lattice box lo..hi (inclusive), computing the points not cached yet.  Read-only: the same box
+        asked again, with no map change between, gets the same array."""
+        box = (tuple(lo), tuple(hi))
+        if self._last is not None and self._last[0] == box:
+            return self._last[1]
         pieces = list(self._pieces(lo, hi))
         if len(pieces) == 1:
             key, in_chunk, _ = pieces[0]
@@ -119,6 +124,8 @@ class DCache:
             D[missing] = self.compute((idx + lo) * self.dq)
             for key, in_chunk, in_box in pieces:
                 self._chunk(key)[in_chunk] = D[in_box]
+        D.flags.writeable = False
+        self._last = box, D
         return D
 
     def at(self, index):
@@ -190,7 +197,7 @@ class DCache:
         forgotten.  An update prepared against another world than the one in use is prepared again."""
         if update.base is not self.world:
             update = self.prepare(update.world)
-        self.world = update.world
+        self.world, self._last = update.world, None
         if update.clear_all:
             self._chunks.clear()
         for key, (fresh, mask) in update.chunks.items():

@@ -69,7 +69,8 @@ class Lattice:
             V = V + along(0.5 * self.H[i, i] * axes[i] ** 2, i)
         for i in range(k):
             for j in range(i + 1, k):
-                V = V + along(self.H[i, j] * np.multiply.outer(axes[i], axes[j]), i, j)
+                if self.H[i, j] != 0.0:              # 0 for uncoupled axes (every model here)
+                    V = V + along(self.H[i, j] * np.multiply.outer(axes[i], axes[j]), i, j)
         return V
 
     def V_at(self, x, q):
