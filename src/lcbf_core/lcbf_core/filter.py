@@ -176,12 +176,12 @@ class LyapunovCBFFilter:
         x = np.asarray(x, dtype=float).reshape(self.model.n)
         u_nom = np.asarray(u_nom, dtype=float).reshape(self.model.m)
         stamp = t if stamp is None else stamp
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(u_nom)) and math.isfinite(t) and math.isfinite(stamp)):
+        if not (np.isfinite(x).all() and np.isfinite(u_nom).all() and math.isfinite(t) and math.isfinite(stamp)):
             out = self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, False, math.nan)
         else:
             with np.errstate(all='ignore'):
                 out = self._step(t, self.estimator.state(x, min(stamp, t), t), u_nom)
-            if not (np.all(np.isfinite(out.u))):
+            if not np.isfinite(out.u).all():
                 out = self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, out.switched, math.nan)
         self.estimator.record(t, out.u)
         return out
@@ -196,29 +196,36 @@ class LyapunovCBFFilter:
                 return self._fallback(x, t, FALLBACK_OUTSIDE, switched)
         q = self.active * self.dq
         D, D_rate = self._active_D(t)
-        found = self._enforce(x, q, u_nom, D, D_rate, lambda: self._active_D(t + self.switch_period)[0])
+        clf_at_x = self._clf_at(x, q)
+        found = self._enforce(x, q, u_nom, D, D_rate, lambda: self._active_D(t + self.switch_period)[0], clf_at_x)
         D_static = self.cache.at(self.active) if found is None and self.moving is not None else None
         if D_static is not None and (D, D_rate) != (D_static, 0.0):
             # No input meets the moving cubes' condition: keep the static cubes' (the paper's guarantee) and let
             # the nominal, which the planner routes out of the cubes' way, flee (docs/moving.md).
-            found = self._enforce(x, q, u_nom, D_static, 0.0, lambda: D_static)
+            found = self._enforce(x, q, u_nom, D_static, 0.0, lambda: D_static, clf_at_x)
             if found is not None:
                 found = found[0], math.nan, MOVING_INFEASIBLE
         if found is None:
             return self._fallback(x, t, FALLBACK_INFEASIBLE, switched)
         u, residual, status = found
-        return self._output(u, D - self.lattice.V_at(x, q), status, switched, residual)
+        return self._output(u, D - clf_at_x[0], status, switched, residual)
 
-    def _enforce(self, x, q, u_nom, D, D_rate, D_next):
+    def _clf_at(self, x, q):
+        """(V(x - Tq), Lf V, Lg h = -Lg V, kappa sigma_h) at x for the CBF at q: the part of (18) that does not
+        depend on D, shared when (18) is solved for the moving cubes' D and then the static one's."""
+        Py = self.P @ (x - self.T @ q)
+        noise = self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance())) \
+            if self.noise_margin else 0.0
+        return self.lattice.V_at(x, q), float(Py @ self.model.f(x)), -(Py @ self.model.g(x)), noise
+
+    def _enforce(self, x, q, u_nom, D, D_rate, D_next, clf_at_x):
         """(u, (18)'s residual, status) of (18) for h = D - V(x - Tq) (10) with dD/dt = D_rate, and of the hold with
         D_next() one switch period ahead; None when (18) or the hold leaves no input ('hold_limited' is the LQR
-        law)."""
-        h = D - self.lattice.V_at(x, q)                                    # (10)
-        Py = self.P @ (x - self.T @ q)
-        Lf = D_rate - float(Py @ self.model.f(x))                          # dD/dt: moving cubes (docs/moving.md)
-        a = -(Py @ self.model.g(x))                                         # Lg h
-        h_robust = h - self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance())) \
-            if self.noise_margin else h
+        law).  clf_at_x: _clf_at(x, q)."""
+        V, LfV, a, noise = clf_at_x
+        h = D - V                                                           # (10)
+        Lf = D_rate - LfV                                                   # dD/dt: moving cubes (docs/moving.md)
+        h_robust = h - noise if self.noise_margin else h
         beta = -self.gamma * h_robust - Lf
         solve = self._prepare_qp(u_nom, a, self.model.u_min, self.model.u_max)
         u, feasible = solve(beta)                                           # (18)

@@ -70,7 +70,7 @@ class BoxMargin:
         hw = (np.full(len(dq), float(hw)) if hw.ndim == 0 else hw)[:, None]
         if self.is_diagonal:
             p = np.maximum(np.abs(dq) - hw, 0.0)
-            return self.closed_form(dq, hw), self.scale * p * np.sign(dq)
+            return 0.5 * (p * p) @ self.scale, self.scale * p * np.sign(dq)              # closed_form, from p
         lo, hi = dq - hw, dq + hw
         c = np.where(self._upper[None], hi[:, None, :], lo[:, None, :])        # (K, S, k)
         z = np.einsum('sij,ksj->ksi', self._maps, c)
