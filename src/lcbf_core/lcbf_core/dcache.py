@@ -23,6 +23,7 @@ CHUNK = 16
 # by one took seconds.  A voxel map from a sensor changes hundreds at a time.
 CLEAR_ALL_ABOVE = 4096
 BATCH = 512             # points per compute() call in prepare(): (points x near cubes) arrays stay small
+PAIRS_AT_ONCE = 4096    # (point, cube) pairs under which compute() takes one ball query for its whole batch
 
 
 @dataclass
@@ -51,35 +52,54 @@ class DCache:
         self.max_chunks = max_chunks
         self._chunks = OrderedDict()
         self._last = None             # ((lo, hi), D) of the last lookup: the robot's box stays for ~10 steps
+        self._grown_of = self._half = None
         self.points_computed = 0
 
     def compute(self, q, world=None):
         """D (K,) at lattice positions q (K, k) from the world (default: the one in use), uncached: eq. (11).
-
-        Each point's nearest centre gives a cube, whose point nearest q bounds m above by U = 0.5 z'Mz
-        (capped at b).  A cube with m < U has 0.5 lam |gap|^2 < U, so its centre is within
-        sqrt(2 U / lam) + sqrt(k) half_max of q: only those cubes are evaluated, exactly."""
+        The min runs over the cubes of _near_pairs, which hold every cube that can give m < b."""
         world = self.world if world is None else world
         D = np.full(len(q), self.b)
-        tree = world.centre_tree
-        if tree is not None:
-            half = world.sizes / 2 + self.robot_radius
-            _, nn = tree.query(q)
-            delta = world.centers[nn] - q
-            h = half[nn, None]
-            nearest = np.minimum(np.maximum(0.0, delta - h), delta + h)
-            upper = np.minimum(0.5 * np.einsum('kd,de,ke->k', nearest, self.M, nearest), self.b)
-            radius = np.sqrt(2.0 * upper / self.lam) + np.sqrt(self.k) * half.max() + 1e-9
-            near = tree.query_ball_point(q, radius)
-            counts = np.fromiter(map(len, near), int, len(q))
-            if counts.sum():
-                rows = np.repeat(np.arange(len(q)), counts)
-                cols = np.fromiter(itertools.chain.from_iterable(near), int, counts.sum())
+        if len(world):
+            half = self._grown(world)
+            rows, cols = self._near_pairs(q, world, half)
+            if len(rows):
                 np.minimum.at(D, rows, self.margin(world.centers[cols] - q[rows], half[cols]))
         if world.walls:
             D = np.minimum(D, self.margin.walls(q, *world.bounds, self.robot_radius))
         self.points_computed += len(q)
         return np.minimum(D, self.b) - self.eps
+
+    def _grown(self, world):
+        """The cubes' half-edges grown by the robot radius (N,), and their max, once per world."""
+        if self._grown_of is not world:
+            half = world.sizes / 2 + self.robot_radius
+            self._grown_of, self._half = world, (half, float(half.max()))
+        return self._half[0]
+
+    def _near_pairs(self, q, world, half):
+        """(point, cube) index pairs (rows, cols) holding, for each point of q (K, k), every cube with m < b.
+
+        A cube with m < U has 0.5 lam |gap|^2 < U, so its centre is within sqrt(2 U / lam) + sqrt(k) half_max
+        of q.  With U = b that holds for the whole batch within that plus the batch's half-diagonal of its
+        centre: one ball query, and every point takes every cube found, when they make at most PAIRS_AT_ONCE
+        pairs (a few cubes near a slab of the lattice box).  Otherwise (a voxel map: hundreds of cubes near)
+        each point's nearest centre gives a cube whose point nearest q bounds m above by U (capped at b), and
+        each point queries its own ball of that U."""
+        tree, reach_of_cube = world.centre_tree, np.sqrt(self.k) * self._half[1] + 1e-9
+        lo, hi = q.min(axis=0), q.max(axis=0)
+        near = tree.query_ball_point(0.5 * (lo + hi), self.reach + reach_of_cube + 0.5 * np.linalg.norm(hi - lo))
+        if len(near) * len(q) <= PAIRS_AT_ONCE:
+            return np.repeat(np.arange(len(q)), len(near)), np.tile(np.asarray(near, int), len(q))
+        _, nn = tree.query(q)
+        delta = world.centers[nn] - q
+        h = half[nn, None]
+        nearest = np.minimum(np.maximum(0.0, delta - h), delta + h)
+        upper = np.minimum(0.5 * np.einsum('kd,de,ke->k', nearest, self.M, nearest), self.b)
+        near = tree.query_ball_point(q, np.sqrt(2.0 * upper / self.lam) + reach_of_cube)
+        counts = np.fromiter(map(len, near), int, len(q))
+        return np.repeat(np.arange(len(q)), counts), np.fromiter(itertools.chain.from_iterable(near), int,
+                                                                  counts.sum())
 
     def _pieces(self, lo, hi):
         """(chunk key, slice in chunk, slice in box) for the chunks covering lattice box lo..hi."""

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
+from lcbf_core import dcache as dcache_module
 from lcbf_core.dcache import DCache
 from lcbf_core.lattice import Lattice
 from lcbf_core.margin import BoxMargin
@@ -85,10 +86,13 @@ def test_cache_equals_uncached_computation(uav, random_world):
     assert cache.points_computed == before     # served from the cache
 
 
+@pytest.mark.parametrize('pairs_at_once', [0, 10 ** 9], ids=['each point its ball', 'one ball for the batch'])
 @pytest.mark.parametrize('coupled', [True, False])
-def test_pruned_compute_equals_the_min_over_every_cube_of_a_voxel_map(coupled):
-    """compute() skips cubes whose lower bound 0.5 lam |gap|^2 exceeds another cube's upper bound; on a
-    dense voxel shell (where that prunes most) it must equal the plain min over all cubes, eq. (11)."""
+def test_pruned_compute_equals_the_min_over_every_cube_of_a_voxel_map(coupled, pairs_at_once, monkeypatch):
+    """compute() skips cubes whose lower bound 0.5 lam |gap|^2 exceeds another cube's upper bound, or b; on a
+    dense voxel shell (where that prunes most) it must equal the plain min over all cubes, eq. (11), whichever
+    way it finds the cubes near the points."""
+    monkeypatch.setattr(dcache_module, 'PAIRS_AT_ONCE', pairs_at_once)
     M = np.array([[2.0, 0.9, 0.3], [0.9, 1.5, -0.4], [0.3, -0.4, 1.0]]) if coupled else np.diag([2.0, 1.5, 1.0])
     rng = np.random.default_rng(3)
     axes = np.arange(-1.0, 1.01, 0.25)
@@ -100,6 +104,28 @@ def test_pruned_compute_equals_the_min_over_every_cube_of_a_voxel_map(coupled):
     margin = BoxMargin(M)
     expected = np.array([min(1.5, margin(centers - p, 0.125 + 0.2).min()) - 1e-3 for p in q])
     np.testing.assert_allclose(cache.compute(q), expected, atol=1e-12)
+
+
+def test_a_slab_of_the_lattice_box_takes_one_ball_and_equals_the_min_over_every_cube(random_world):
+    """A miss of the control loop: a 13 x 13 slab among 2 m cubes, within PAIRS_AT_ONCE, against brute force."""
+    M = np.diag([1.1, 1.1, 1.2])
+    world = random_world(7, n=300, extent=15, size=2.0)
+    cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
+    tree, asked = world.centre_tree, []
+
+    class Counting:
+        def query(self, x):
+            return tree.query(x)
+
+        def query_ball_point(self, x, r):
+            asked.append(np.shape(x))
+            return tree.query_ball_point(x, r)
+    world.__dict__['centre_tree'] = Counting()            # the cached property's slot
+    q = np.array([[0.0, y, z] for y in np.arange(13) * 0.2 - 1.2 for z in np.arange(13) * 0.2 - 1.2])
+    margin = BoxMargin(M)
+    expected = np.array([min(1.5, margin(world.centers - p, world.sizes / 2 + 0.2).min()) - 1e-3 for p in q])
+    np.testing.assert_allclose(cache.compute(q), expected, atol=1e-12)
+    assert asked == [(3,)] and expected.min() < 1.0                # one ball, and cubes near enough to count
 
 
 def test_map_change_recomputes_only_near_the_change(uav, random_world):
