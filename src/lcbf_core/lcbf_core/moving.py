@@ -131,18 +131,18 @@ class MovingMargin:
         gap = np.maximum(np.maximum(lo - centres, centres - hi) - half[:, None], 0.0)
         return 0.5 * self.lam * np.einsum('nd,nd->n', gap, gap) < self.reach(below + self.eps)
 
-    def saturate(self, m):
+    def saturate(self, m, with_slope=True):
         """(s(m), ds/dm): b (1 - exp(-m/b)) up to RAMP_FROM b, a line of slope exp(-RAMP_FROM) on to b at
-        RAMP_TO b, b beyond."""
+        RAMP_TO b, b beyond.  with_slope False: ds/dm is None (the switch's box needs s alone)."""
         u = np.asarray(m, float) / self.b
-        if np.all(u <= RAMP_FROM):                              # the curve alone: the usual case, in fewer steps
+        if (u <= RAMP_FROM).all():                              # the curve alone: the usual case, in fewer steps
             e = np.exp(-u)
             return self.b * (1.0 - e), e
         slope = math.exp(-RAMP_FROM)
         curve = u <= RAMP_FROM
         e = np.exp(-np.minimum(u, RAMP_FROM))
         s = np.where(curve, 1.0 - e, np.minimum(1.0 - slope + slope * (u - RAMP_FROM), 1.0))
-        return self.b * s, np.where(curve, e, slope * (u < RAMP_TO))
+        return self.b * s, (np.where(curve, e, slope * (u < RAMP_TO)) if with_slope else None)
 
     def reach(self, c):
         """The margin below which s(m) < c, for each c: s increases to b at RAMP_TO b and stays there, so a cube
@@ -226,7 +226,7 @@ class MovingMargin:
             shape[d + 1] = p.shape[1]
             least = least + (0.5 * self.margin.scale[d] * p * p).reshape(shape)                            # (16)
         least = least.min(axis=0)
-        return np.minimum(D, self.saturate(least)[0] - self.eps)
+        return np.minimum(D, self.saturate(least, with_slope=False)[0] - self.eps)
 
 
 def joined(*parts):
