@@ -217,14 +217,14 @@ class MovingMargin:
         near = self._near(centres, half, np.asarray(lo) * dq, np.asarray(hi) * dq, float(D.max()))
         if not near.any():
             return D
-        centres, half = centres[near], half[near]
-        k = len(lo)
-        least = 0.0                                    # (N, box): m of each near cube at each point
-        for d in range(k):
-            p = np.maximum(np.abs(centres[:, d, None] - np.arange(lo[d], hi[d] + 1) * dq) - half[:, None], 0.0)  # (13)
-            shape = [len(half)] + [1] * k
-            shape[d + 1] = p.shape[1]
-            least = least + (0.5 * self.margin.scale[d] * p * p).reshape(shape)                            # (16)
+        centres, half, k = centres[near], half[near], len(lo)
+        lo, size = np.asarray(lo), D.shape
+        axes = (lo[:, None] + np.arange(max(size))) * dq                            # (k, longest): each axis
+        p = np.maximum(np.abs(centres[:, :, None] - axes) - half[:, None, None], 0.0)                   # (13)
+        terms = 0.5 * self.margin.scale[:, None] * p * p                            # (N, k, longest): (16) per axis
+        least = terms[:, 0, :size[0]].reshape((len(half), size[0]) + (1,) * (k - 1))
+        for d in range(1, k):                          # (N, box): m of each near cube at each point
+            least = least + terms[:, d, :size[d]].reshape((len(half),) + (1,) * d + (size[d],) + (1,) * (k - 1 - d))
         least = least.min(axis=0)
         return np.minimum(D, self.saturate(least, with_slope=False)[0] - self.eps)
 
