@@ -61,8 +61,8 @@ class DCache:
         world = self.world if world is None else world
         D = np.full(len(q), self.b)
         if len(world):
-            half = self._grown(world)
-            rows, cols = self._near_pairs(q, world, half)
+            half, half_max = self._grown(world)
+            rows, cols = self._near_pairs(q, world, half, half_max)
             if len(rows):
                 np.minimum.at(D, rows, self.margin(world.centers[cols] - q[rows], half[cols]))
         if world.walls:
@@ -75,9 +75,9 @@ class DCache:
         if self._grown_of is not world:
             half = world.sizes / 2 + self.robot_radius
             self._grown_of, self._half = world, (half, float(half.max()))
-        return self._half[0]
+        return self._half
 
-    def _near_pairs(self, q, world, half):
+    def _near_pairs(self, q, world, half, half_max):
         """(point, cube) index pairs (rows, cols) holding, for each point of q (K, k), every cube with m < b.
 
         A cube with m < U has 0.5 lam |gap|^2 < U, so its centre is within sqrt(2 U / lam) + sqrt(k) half_max
@@ -85,8 +85,8 @@ class DCache:
         centre: one ball query, and every point takes every cube found, when they make at most PAIRS_AT_ONCE
         pairs (a few cubes near a slab of the lattice box).  Otherwise (a voxel map: hundreds of cubes near)
         each point's nearest centre gives a cube whose point nearest q bounds m above by U (capped at b), and
-        each point queries its own ball of that U."""
-        tree, reach_of_cube = world.centre_tree, np.sqrt(self.k) * self._half[1] + 1e-9
+        each point queries its own ball of that U.  half (N,), half_max: the grown half-edges (_grown)."""
+        tree, reach_of_cube = world.centre_tree, np.sqrt(self.k) * half_max + 1e-9
         lo, hi = q.min(axis=0), q.max(axis=0)
         near = tree.query_ball_point(0.5 * (lo + hi), self.reach + reach_of_cube + 0.5 * np.linalg.norm(hi - lo))
         if len(near) * len(q) <= PAIRS_AT_ONCE:

@@ -133,7 +133,7 @@ class MovingMargin:
 
     def saturate(self, m, with_slope=True):
         """(s(m), ds/dm): b (1 - exp(-m/b)) up to RAMP_FROM b, a line of slope exp(-RAMP_FROM) on to b at
-        RAMP_TO b, b beyond.  with_slope False: ds/dm is None (the switch's box needs s alone)."""
+        RAMP_TO b, b beyond.  with_slope False: ds/dm may come back None (the switch's box needs s alone)."""
         u = np.asarray(m, float) / self.b
         if (u <= RAMP_FROM).all():                              # the curve alone: the usual case, in fewer steps
             e = np.exp(-u)
