@@ -197,12 +197,13 @@ class LyapunovCBFFilter:
         q = self.active * self.dq
         D, D_rate = self._active_D(t)
         clf_at_x = self._clf_at(x, q)
-        found = self._enforce(x, q, u_nom, D, D_rate, lambda: self._active_D(t + self.switch_period)[0], clf_at_x)
+        solve = self._prepare_qp(u_nom, clf_at_x[2], self.model.u_min, self.model.u_max)    # (18) for any beta
+        found = self._enforce(x, q, D, D_rate, lambda: self._active_D(t + self.switch_period)[0], clf_at_x, solve)
         D_static = self.cache.at(self.active) if found is None and self.moving is not None else None
         if D_static is not None and (D, D_rate) != (D_static, 0.0):
             # No input meets the moving cubes' condition: keep the static cubes' (the paper's guarantee) and let
             # the nominal, which the planner routes out of the cubes' way, flee (docs/moving.md).
-            found = self._enforce(x, q, u_nom, D_static, 0.0, lambda: D_static, clf_at_x)
+            found = self._enforce(x, q, D_static, 0.0, lambda: D_static, clf_at_x, solve)
             if found is not None:
                 found = found[0], math.nan, MOVING_INFEASIBLE
         if found is None:
@@ -212,38 +213,41 @@ class LyapunovCBFFilter:
 
     def _clf_at(self, x, q):
         """(V(x - Tq), Lf V, Lg h = -Lg V, kappa sigma_h) at x for the CBF at q: the part of (18) that does not
-        depend on D, shared when (18) is solved for the moving cubes' D and then the static one's."""
+        depend on D, shared (as is the QP's solve, for the same nominal and Lg h) when (18) is solved for the
+        moving cubes' D and then the static one's."""
         Py = self.P @ (x - self.T @ q)
         noise = self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance())) \
             if self.noise_margin else 0.0
         return self.lattice.V_at(x, q), float(Py @ self.model.f(x)), -(Py @ self.model.g(x)), noise
 
-    def _enforce(self, x, q, u_nom, D, D_rate, D_next, clf_at_x):
+    def _enforce(self, x, q, D, D_rate, D_next, clf_at_x, solve):
         """(u, (18)'s residual, status) of (18) for h = D - V(x - Tq) (10) with dD/dt = D_rate, and of the hold with
         D_next() one switch period ahead; None when (18) or the hold leaves no input ('hold_limited' is the LQR
-        law).  clf_at_x: _clf_at(x, q)."""
+        law).  clf_at_x: _clf_at(x, q); solve(beta): (18) for the step's nominal and Lg h."""
         V, LfV, a, noise = clf_at_x
         h = D - V                                                           # (10)
         Lf = D_rate - LfV                                                   # dD/dt: moving cubes (docs/moving.md)
         h_robust = h - noise if self.noise_margin else h
         beta = -self.gamma * h_robust - Lf
-        solve = self._prepare_qp(u_nom, a, self.model.u_min, self.model.u_max)
         u, feasible = solve(beta)                                           # (18)
         if not feasible:
             return None
         status = OK
         if self.enforce_over_hold:
             u, status = self._hold(x, q, h, h - h_robust, solve, a, beta, u, D_next)
-        if status == HOLD_LIMITED and D_rate != 0.0:
-            return None
+        if status == HOLD_LIMITED:
+            if D_rate != 0.0:
+                return None
+            u = clf.lqr_law(self.model, self.K_lqr, x, q)
         return u, float(a @ u + Lf + self.gamma * h), status               # (18)'s own residual
 
     def _hold(self, x, q, h, margin, solve, a, beta, u, D_next):
         """Keep h_j - margin >= (1 - gamma dt) (h - margin) at the model's state one switch period ahead under
         the held u, the integrated form of (18) (docs/safety.md), by tightening (18): along the hold
         d h_j / d(a'u) is dt to first order, so a deficit e asks for a'u larger by e / dt.  Returns (u, 'ok');
-        when no input in the box meets it, or HOLD_ITERATIONS tries do not, (the CLF's LQR law toward q_j,
-        clipped, 'hold_limited'): the fallback of an infeasible (18), which makes V fall and so h rise (App. A)."""
+        when no input in the box meets it, or HOLD_ITERATIONS tries do not, (None, 'hold_limited'): the caller
+        then flies the CLF's LQR law toward q_j, clipped, the fallback of an infeasible (18), which makes V fall
+        and so h rise (App. A)."""
         dt = self.switch_period
         D = D_next() - margin
         target = (1.0 - self.gamma * dt) * (h - margin)
@@ -257,7 +261,7 @@ class LyapunovCBFFilter:
             u, feasible = solve(beta)
             if not feasible:
                 break
-        return clf.lqr_law(self.model, self.K_lqr, x, q), HOLD_LIMITED
+        return None, HOLD_LIMITED
 
     def _switch(self, x, t):
         """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0; False if none.
