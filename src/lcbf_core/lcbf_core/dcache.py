@@ -52,7 +52,7 @@ class DCache:
         self.max_chunks = max_chunks
         self._chunks = OrderedDict()
         self._last = None             # ((lo, hi), D) of the last lookup: the robot's box stays for ~10 steps
-        self._grown_of = self._half = None
+        self._grown = None            # (world, its grown half-edges, their max): one attribute, one store
         self.points_computed = 0
 
     def compute(self, q, world=None):
@@ -61,7 +61,7 @@ class DCache:
         world = self.world if world is None else world
         D = np.full(len(q), self.b)
         if len(world):
-            half, half_max = self._grown(world)
+            half, half_max = self._grown_half(world)
             rows, cols = self._near_pairs(q, world, half, half_max)
             if len(rows):
                 np.minimum.at(D, rows, self.margin(world.centers[cols] - q[rows], half[cols]))
@@ -70,12 +70,14 @@ class DCache:
         self.points_computed += len(q)
         return np.minimum(D, self.b) - self.eps
 
-    def _grown(self, world):
-        """The cubes' half-edges grown by the robot radius (N,), and their max, once per world."""
-        if self._grown_of is not world:
+    def _grown_half(self, world):
+        """The cubes' half-edges grown by the robot radius (N,), and their max, once per world.  prepare() runs
+        on the map worker while the control loop looks up: the cache is one tuple, swapped in one store."""
+        grown = self._grown
+        if grown is None or grown[0] is not world:
             half = world.sizes / 2 + self.robot_radius
-            self._grown_of, self._half = world, (half, float(half.max()))
-        return self._half
+            grown = self._grown = world, half, float(half.max())
+        return grown[1], grown[2]
 
     def _near_pairs(self, q, world, half, half_max):
         """(point, cube) index pairs (rows, cols) holding, for each point of q (K, k), every cube with m < b.
@@ -85,7 +87,7 @@ class DCache:
         centre: one ball query, and every point takes every cube found, when they make at most PAIRS_AT_ONCE
         pairs (a few cubes near a slab of the lattice box).  Otherwise (a voxel map: hundreds of cubes near)
         each point's nearest centre gives a cube whose point nearest q bounds m above by U (capped at b), and
-        each point queries its own ball of that U.  half (N,), half_max: the grown half-edges (_grown)."""
+        each point queries its own ball of that U.  half (N,), half_max: the grown half-edges (_grown_half)."""
         tree, reach_of_cube = world.centre_tree, np.sqrt(self.k) * half_max + 1e-9
         lo, hi = q.min(axis=0), q.max(axis=0)
         near = tree.query_ball_point(0.5 * (lo + hi), self.reach + reach_of_cube + 0.5 * np.linalg.norm(hi - lo))

@@ -115,15 +115,16 @@ class MovingMargin:
         self.margin = BoxMargin(M)
         self.b, self.eps, self.robot_radius, self.horizon = float(b), float(eps), float(robot_radius), float(horizon)
         self.lam = self.margin.lam
-        self._half_of = self._half = None
+        self._grown = None                                     # (cubes, their grown half-edges)
 
-    def _grown(self, moving):
-        """The half-edges grown by the robot radius and |v| horizon (N,), worked out once per set of cubes."""
-        if self._half_of is not moving:
-            self._half_of = moving
-            self._half = moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(moving.velocities,
-                                                                                               axis=1)
-        return self._half
+    def _grown_half(self, moving):
+        """The half-edges grown by the robot radius and |v| horizon (N,), worked out once per set of cubes (kept
+        as one tuple: a pair of attributes could be read half updated)."""
+        grown = self._grown
+        if grown is None or grown[0] is not moving:
+            grown = self._grown = moving, moving.sizes / 2 + self.robot_radius + self.horizon * np.linalg.norm(
+                moving.velocities, axis=1)
+        return grown[1]
 
     def _near(self, centres, half, lo, hi, below):
         """Which cubes (centres (N, k), grown half-edges (N,)) can bring D under `below` anywhere in the box lo..hi
@@ -168,7 +169,7 @@ class MovingMargin:
         if moving is None or not len(moving):
             return D, rate
         centres, velocities = moving.at(t), moving.velocities
-        half = self._grown(moving)
+        half = self._grown_half(moving)
         if len(q) > 1:
             # First the cubes near the points' bounding box at all (the same bound, box to box; for one point
             # it is the bound below).
@@ -213,7 +214,7 @@ class MovingMargin:
             q = (np.argwhere(mask) + lo) * dq
             D[mask] = self(moving, q, t, D[mask], with_rate=False)[0]
             return D
-        centres, half = moving.at(t), self._grown(moving)
+        centres, half = moving.at(t), self._grown_half(moving)
         near = self._near(centres, half, np.asarray(lo) * dq, np.asarray(hi) * dq, float(D.max()))
         if not near.any():
             return D

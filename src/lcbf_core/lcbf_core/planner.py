@@ -568,7 +568,7 @@ class NominalPlanner:
         """Whether the robot, keeping its velocity, meets a cube that moves (grown by the clearance) within EVADE_TIME:
         then it holds out of their way as a waiting robot does (_hold_point; 'evading'), not along its route,
         which a robot as slow to turn as a cube is fast cannot fly out of the way in time."""
-        if self.moving is None:
+        if self.moving is None or not len(self._movers):
             return False
         paths = self._movers
         velocity = self.model.f(x)[list(self.model.position_index)]       # no input enters the positions' rate
