@@ -3,10 +3,11 @@
 and a goal (as make navigation does) and the cubes (none within 2 m of the start), and flies it twice in
 lcbf-sim: with the moving-aware filter (velocities, dD/dt) and with the static filter (the cubes frozen where
 they are at each 0.1 s update, --frozen).  Writes docs/results/moving.md and .json; exits 1 unless the
-moving-aware runs have 0 collisions outside the boxed-in ones and >= 90% reach the goal in every row.
+moving-aware runs have 0 collisions not proven unavoidable and >= 90% reach the goal in every row.
 
-Boxed in: a collision within 0.5 s of a step where no input in the box met the filter's condition
-(moving_infeasible, fallback_infeasible or hold_limited): a cube the robot could not outrun.
+Proven unavoidable (lcbf_core/reach.py): from the true state at the first update after the last bounce of a
+cube near the collision, the box of every position reachable with inputs in the box lies inside the obstacles
+at some time.  Every other collision counts against the filter; the static filter's are shown as they are.
 """
 import json
 import os
@@ -48,7 +49,7 @@ def rows_of(results):
                 rows.append({'config': config_name, 'speed_m_s': speed, 'filter': filter_name, 'runs': len(runs),
                              'reached': sum(s['reached_goal'] for s in runs),
                              'collisions': sum(s['collided'] for s in runs),
-                             'boxed_in': sum(s['boxed_in'] for s in runs),
+                             'proven_unavoidable': sum(s['unavoidable'] is not None for s in runs),
                              'min_clearance_m': min(s['min_clearance_m'] for s in runs),
                              'time_to_goal_s_median': float(np.median(times)) if times else None,
                              'filter_step_ms_p99': max(s['filter_step_ms']['p99'] for s in runs)})
@@ -57,14 +58,17 @@ def rows_of(results):
 
 def markdown(rows, seeds):
     lines = [f'Produced by `make moving` ({seeds} seeds per row; 5 moving cubes of 1 m; the same starts, goals and '
-             'cubes for both filters).', '',
-             '| config | speed (m/s) | filter | runs | reached | collisions | of them boxed in | min clearance (m) '
+             'cubes for both filters). Every collision is counted; a moving-aware one is excused only when proven '
+             'unavoidable (lcbf_core/reach.py), and the static filter\'s are shown as they are.', '',
+             '| config | speed (m/s) | filter | runs | reached | collisions | of them proven unavoidable '
+             '| min clearance (m) '
              '| median time to goal (s) | filter step p99, worst run (ms) |',
              '|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         t = '-' if r['time_to_goal_s_median'] is None else f"{r['time_to_goal_s_median']:.1f}"
+        proven = r['proven_unavoidable'] if r['filter'] == FILTERS[0] else '-'
         lines.append(f"| {r['config']} | {r['speed_m_s']} | {r['filter']} | {r['runs']} | {r['reached']} | "
-                     f"{r['collisions']} | {r['boxed_in']} | {r['min_clearance_m']:.3f} | {t} | "
+                     f"{r['collisions']} | {proven} | {r['min_clearance_m']:.3f} | {t} | "
                      f"{r['filter_step_ms_p99']:.2f} |")
     return '\n'.join(lines) + '\n'
 
@@ -74,7 +78,7 @@ def main():
     seeds = 50 if args.seeds == 20 else args.seeds            # --seeds' shared default is 20: here 50
     jobs = [(c, v, f, s) for c in CONFIGS for v in SPEEDS for s in range(seeds) for f in FILTERS]
     results = fly_all(one_run, jobs, args.jobs, lambda r: f"{r[0]} {r[1]} m/s {r[2]} seed {r[3]}: "
-                      f"goal={r[4]['reached_goal']} collided={r[4]['collided']} boxed_in={r[4]['boxed_in']} "
+                      f"goal={r[4]['reached_goal']} collided={r[4]['collided']} unavoidable={r[4]['unavoidable']} "
                       f"clearance={r[4]['min_clearance_m']}")
     rows = rows_of(results)
     text = markdown(rows, seeds)
@@ -86,7 +90,7 @@ def main():
                   indent=1)
     print(text)
     aware = [r for r in rows if r['filter'] == FILTERS[0]]
-    ok = all(r['collisions'] == r['boxed_in'] and r['reached'] >= 0.9 * r['runs'] for r in aware)
+    ok = all(r['collisions'] == r['proven_unavoidable'] and r['reached'] >= 0.9 * r['runs'] for r in aware)
     return 0 if ok else 1
 
 

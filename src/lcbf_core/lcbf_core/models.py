@@ -15,6 +15,8 @@ from typing import Callable, NamedTuple, Tuple
 
 import numpy as np
 
+from . import interval
+
 
 class RigidBody(NamedTuple):
     """What nav_msgs/Odometry says of a state, in ENU (REP-103): position (3,), velocity (3,) in the map
@@ -35,6 +37,8 @@ class Model:
     geometry_msgs/Twist (cmd_vel) for it instead of the model's input vector.
     bang_bang(axis, sign, rng): the planner's nominal input for a move along +-axis.
     body(x) -> RigidBody and state(RigidBody) -> x: the state's pose and motion, exact both ways.
+    f_box(lo, hi) -> (lo, hi) and g_box(lo, hi) -> (lo, hi): sound enclosures of f(x) and g(x) over the state
+    box [lo, hi] (interval arithmetic, interval.py), for reachable sets (reach.py).
     """
 
     name: str
@@ -49,6 +53,8 @@ class Model:
     bang_bang: Callable[[int, int, np.random.Generator], np.ndarray]
     body: Callable[[np.ndarray], RigidBody]
     state: Callable[[RigidBody], np.ndarray]
+    f_box: Callable
+    g_box: Callable
     params: dict = field(default_factory=dict)
     velocity_commands: bool = False
 
@@ -81,6 +87,13 @@ class Model:
         """x' = f(x) + g(x) u, eq. (1)."""
         return self.f(x) + self.g(x) @ u
 
+    def dynamics_box(self, lo, hi):
+        """A box that holds f(x) + g(x) u for every x in [lo, hi] and u in [u_min, u_max]."""
+        flo, fhi = self.f_box(lo, hi)
+        glo, ghi = self.g_box(lo, hi)
+        ulo, uhi = interval.matvec(glo, ghi, self.u_min, self.u_max)
+        return flo + ulo, fhi + uhi
+
     def linearize(self, x=None, u=None, step=1e-6):
         """Jacobians (A, B) of eq. (1) at (x, u) (default: hover at the origin), central differences."""
         x = np.zeros(self.n) if x is None else np.asarray(x, float)
@@ -102,6 +115,17 @@ def planar_two_rotor(gravity=2.0, thrust_max=2.0) -> Model:
     def g(x):
         s, c = np.sin(x[4]), np.cos(x[4])
         return np.array([[0.0, 0.0], [s, s], [0.0, 0.0], [c, c], [0.0, 0.0], [1.0, -1.0]])
+
+    def f_box(lo, hi):
+        return (np.array([lo[1], 0.0, lo[3], -gravity, lo[5], 0.0]),
+                np.array([hi[1], 0.0, hi[3], -gravity, hi[5], 0.0]))
+
+    def g_box(lo, hi):
+        (slo, shi), (clo, chi) = interval.sin(lo[4], hi[4]), interval.cos(lo[4], hi[4])
+        glo, ghi = np.zeros((6, 2)), np.zeros((6, 2))
+        glo[1], ghi[1], glo[3], ghi[3] = slo, shi, clo, chi
+        glo[5], ghi[5] = [1.0, -1.0], [1.0, -1.0]
+        return glo, ghi
 
     top = float(thrust_max)
     table = {(0, 1): [top, 0.0], (0, -1): [0.0, top], (1, 1): [top, top], (1, -1): [0.0, 0.0]}   # (21)
@@ -126,7 +150,7 @@ def planar_two_rotor(gravity=2.0, thrust_max=2.0) -> Model:
         f=f, g=g,
         u_min=np.zeros(2), u_max=np.full(2, float(thrust_max)),
         u_eq=np.full(2, gravity / 2.0),
-        bang_bang=bang_bang, body=body, state=state,
+        bang_bang=bang_bang, body=body, state=state, f_box=f_box, g_box=g_box,
         params={'gravity': gravity, 'thrust_max': thrust_max},
     )
 
@@ -154,6 +178,19 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
 
     def g(x):
         return g_matrix
+
+    linear_part = np.zeros((10, 10))            # f less its two tan terms, (24a)-(24e)
+    linear_part[[0, 2, 2, 3, 4, 6, 6, 7, 8], [1, 2, 3, 2, 5, 6, 7, 6, 9]] = [1, -k1, 1, -k0, 1, -k1, 1, -k0, 1]
+
+    def f_box(lo, hi):
+        flo, fhi = interval.linear(linear_part, lo, hi)
+        tlo, thi = interval.tan(lo[[2, 6]], hi[[2, 6]])
+        flo[[1, 5]], fhi[[1, 5]] = gravity * tlo, gravity * thi
+        flo[9] = fhi[9] = -gravity
+        return flo, fhi
+
+    def g_box(lo, hi):
+        return g_matrix, g_matrix
 
     tilt = np.deg2rad(tilt_max_deg)
     thrust = (0.5 * gravity, gravity / kT, 1.5 * gravity)       # uz: min, hover, max
@@ -186,7 +223,7 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
         u_min=np.array([-tilt, -tilt, thrust[0]]),
         u_max=np.array([tilt, tilt, thrust[2]]),
         u_eq=np.array([0.0, 0.0, thrust[1]]),
-        bang_bang=bang_bang, body=body, state=state,
+        bang_bang=bang_bang, body=body, state=state, f_box=f_box, g_box=g_box,
         params={'k0': k0, 'k1': k1, 'n0': n0, 'kT': kT, 'gravity': gravity,
                 'tilt_max_deg': tilt_max_deg},
     )
@@ -208,6 +245,16 @@ def _velocity_tracking(name, gains, taus, u_max, params, velocity_commands=False
 
     def g(x):
         return g_matrix
+
+    drift = np.zeros((6, 6))
+    drift[[0, 2, 4], [1, 3, 5]] = 1.0
+    drift[[1, 3, 5], [1, 3, 5]] = -1.0 / taus
+
+    def f_box(lo, hi):
+        return interval.linear(drift, lo, hi)
+
+    def g_box(lo, hi):
+        return g_matrix, g_matrix
 
     u_max = np.asarray(u_max, float)
 
@@ -233,7 +280,7 @@ def _velocity_tracking(name, gains, taus, u_max, params, velocity_commands=False
         f=f, g=g,
         u_min=-u_max, u_max=u_max,
         u_eq=np.zeros(3),
-        bang_bang=bang_bang, body=body, state=state,
+        bang_bang=bang_bang, body=body, state=state, f_box=f_box, g_box=g_box,
         params=params,
         velocity_commands=velocity_commands,
     )

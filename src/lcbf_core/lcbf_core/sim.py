@@ -5,11 +5,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .moving import frozen
+from .reach import prove_unavoidable
+from .world import cube_gaps
 
-# A collision within this long of a step with one of these statuses (no input met the filter's condition)
-# counts as boxed in: a moving cube the input box could not outrun.
-BOXED_IN_WINDOW = 0.5
-BOXED_IN_STATUSES = ('fallback_infeasible', 'hold_limited', 'moving_infeasible')
+# How long past the collision's own time the proof of an unavoidable collision may look (reach.py).
+PROOF_SLACK = 0.5
+# The moving cubes within this distance (m) of the robot when it collides are the ones it may have been hit by.
+NEAR_COLLISION = 2.0
 
 
 def rk4_step(model, x, u, dt):
@@ -25,7 +27,8 @@ def rk4_step(model, x, u, dt):
 class ScenarioResult:
     """Per control step: t (s), state x, input u, nominal u_nom, h (at the measured state), h_true (the
     active CBF's h at the true state, least over the step's integration steps), filter status, active q,
-    step time (ms), the moving cubes' centres (empty without)."""
+    step time (ms), the moving cubes' centres (empty without).  unavoidable: for a collision, the proof that
+    no input could have avoided it (reach.prove_unavoidable), {'from_s': t0, 'at_s': t*}, or None."""
 
     t: np.ndarray
     x: np.ndarray
@@ -44,13 +47,7 @@ class ScenarioResult:
     method: str
     seed: int
     moving: np.ndarray = None
-
-    def boxed_in(self):
-        """A collision within BOXED_IN_WINDOW of a step where no input met the filter's condition."""
-        if not self.collided or not len(self.t):
-            return False
-        recent = self.t >= self.t[-1] - BOXED_IN_WINDOW
-        return bool(np.any(np.isin(np.array(self.status)[recent], BOXED_IN_STATUSES)))
+    unavoidable: dict = None
 
     def summary(self):
         statuses = np.array(self.status)
@@ -58,7 +55,7 @@ class ScenarioResult:
             'no_route': False,
             'reached_goal': bool(self.reached_goal),
             'collided': bool(self.collided),
-            'boxed_in': self.boxed_in(),
+            'unavoidable': self.unavoidable,
             'left_map': bool(self.left_map),
             'min_clearance_m': round(float(self.min_clearance_m), 4),
             'time_to_goal_s': None if not self.reached_goal else round(float(self.time_to_goal_s), 3),
@@ -93,6 +90,10 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     position (safety.set_world, planner.update_world), while collisions are checked against `world`.
     moving: a moving.MovingTruth; its cubes move (and count for collisions) at every integration step and
     are told to the filter and the planner every update_period (docs/moving.md).
+    A collision is checked for a proof that it was unavoidable (reach.prove_unavoidable) from the true state
+    at the last time the filter was told something it could not have predicted of the cubes near the robot:
+    the first update after the last change of such a cube's velocity (a bounce; every later update only
+    repeats the constant-velocity motion the filter assumes).  Without moving cubes near, that is the start.
     """
     rng = np.random.default_rng(seed + 7919)
     substeps = max(1, int(round(control_period / dt)))
@@ -102,6 +103,9 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     history = [x.copy()] * (delay_steps + 1)
     rows = {key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'h_true', 'status', 'q', 'ms', 'moving')}
     cubes, next_update, known = (moving.cubes if moving else None), 0.0, world
+    updates = [(0.0, x.copy(), cubes)]               # every update of the cubes: time, true state, the truth
+    news = np.zeros(len(cubes) if cubes is not None else 0, int)   # per cube: the update of its last new velocity
+    unavoidable = None
     active_h = getattr(safety, 'active_h', lambda x, t: np.nan)          # baselines have no active CBF
     min_clearance, collided, reached, t_goal, left = np.inf, False, False, np.nan, False
     search = 2.0 + robot_radius
@@ -116,6 +120,9 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
                 planner.update_world(seen)
         if moving is not None and t >= next_update - 1e-9:
             next_update = t + moving.update_period
+            if t > 0:
+                news[np.any(cubes.velocities != updates[-1][2].velocities, axis=1)] = len(updates)
+                updates.append((t, x.copy(), cubes))
             if moving.frozen:
                 safety.set_world(frozen(known, cubes))
                 planner.set_moving(cubes.still())
@@ -143,6 +150,12 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
             min_clearance = min(min_clearance, clearance)
             if clearance <= 0:
                 collided = True
+                near = [] if cubes is None else news[np.linalg.norm(cube_gaps(
+                    x[pos] - cubes.centers, cubes.sizes[:, None] / 2), axis=1) < NEAR_COLLISION]
+                t_told, x_told, cubes_told = updates[max(near, default=0)]
+                t_hit = prove_unavoidable(model, x_told, t_told, world, cubes_told, robot_radius,
+                                          horizon=t + (j + 1) * dt - t_told + PROOF_SLACK, dt=dt)
+                unavoidable = None if t_hit is None else {'from_s': round(t_told, 3), 'at_s': round(t_hit, 3)}
                 break
         rows['h_true'].append(h_true)
         history = history[1:] + [x.copy()]
@@ -162,4 +175,4 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         h=np.array(rows['h'], float), h_true=np.array(rows['h_true'], float), status=rows['status'],
         q=np.array(rows['q']), step_ms=np.array(rows['ms']),
         reached_goal=reached, collided=collided, min_clearance_m=min_clearance, time_to_goal_s=t_goal,
-        left_map=left, method=method, seed=seed, moving=np.array(rows['moving']))
+        left_map=left, method=method, seed=seed, moving=np.array(rows['moving']), unavoidable=unavoidable)
