@@ -7,7 +7,7 @@ A band is (noise, delay, estimator): the estimator 'off' flies the measured stat
 prediction (measurement_weight 0.3) and enforces the condition with a noise margin of 3 std. devs.
 (noise_margin 3).  The 30 ms / 0.02 band flies all three on the same seeds.  Writes
 docs/results/campaign.md, .json and campaign.png; exits 1 unless there are 0 collisions in every band
-with the estimator on, h_true_min >= 0 in every noise-free run, and the 30 ms / 0.02 band's worst
+(the estimator off included), h_true_min >= 0 in every noise-free run, and the 30 ms / 0.02 band's worst
 h_true_min is 5x closer to zero with the observer than off.
 """
 import json
@@ -131,10 +131,9 @@ def verdict(rows, runs):
     ratio = compared['off'] / compared['observer'] if compared['observer'] < 0 else float('inf')
     closer = f'{ratio:.1f}x closer to zero' if compared['observer'] < 0 else 'the observer stays at or above zero'
     noise_free = [r for r in runs if r['noise'] == 0 and r['delay'] == 0]
-    collisions = sum(r['collisions'] for r in rows if r['estimator'] != 'off')
+    collisions = sum(r['collisions'] for r in rows)
     negative = sum(r['h_true_min'] is None or r['h_true_min'] < 0 for r in noise_free)
-    lines = [f'Collisions with the estimator on (predict or observer): {collisions}; with it off: '
-             f"{sum(r['collisions'] for r in rows if r['estimator'] == 'off')}.",
+    lines = [f'Collisions, every band (the estimator off included): {collisions}.',
              f'Noise-free, delay-free runs with h_true_min < 0: {negative} of {len(noise_free)}.',
              f"{COMPARED[0]} / {round(COMPARED[1] * 1e3)} ms band, worst h_true_min: off {compared['off']:.4f}, "
              f"predict {compared['predict']:.4f}, observer {compared['observer']:.4f}: {closer}."]

@@ -6,7 +6,9 @@ Per ENU axis the model is v' = (gain u - v) / tau, u the stick fraction on /cmd/
 velocity on /odom.  Between two /odom samples dt apart, with u held, exactly
     v1 = exp(-dt/tau) v0 + gain (1 - exp(-dt/tau)) u,
 and (gain, tau) minimise the squared error of that prediction: one pair shared by x and y, one
-for z.  Prints model_constants for config/tello_hw.yaml.
+for z.  Prints model_constants for config/tello_hw.yaml: the four fitted constants, and stick_max, the
+stick box the filter may use, which a flight cannot reveal: it is taken as given (--stick-max) and printed
+apart as such.
 """
 import argparse
 import sys
@@ -64,7 +66,8 @@ def fit(t_odom, v, t_cmd, u):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('recording', help='MCAP file with /odom and /cmd/safe')
-    parser.add_argument('--stick-max', type=float, default=1.0)
+    parser.add_argument('--stick-max', type=float, default=1.0,
+                        help='the fifth constant, given, not fitted: the stick box the filter may use')
     args = parser.parse_args(argv)
     try:
         r = fit(*load_recording(args.recording))
@@ -73,6 +76,7 @@ def main(argv=None):
         return 2
     print(f"gain_xy {r['gain_xy']:.3f} m/s, tau_xy {r['tau_xy']:.3f} s (rms {r['rms_xy']:.3f} m/s); "
           f"gain_z {r['gain_z']:.3f} m/s, tau_z {r['tau_z']:.3f} s (rms {r['rms_z']:.3f} m/s)")
+    print(f"fitted: gain_xy, gain_z, tau_xy, tau_z; given, not fitted: stick_max {args.stick_max} (--stick-max)")
     print(f"model_constants: [{r['gain_xy']:.3f}, {r['gain_z']:.3f}, {r['tau_xy']:.3f}, {r['tau_z']:.3f}, "
           f"{args.stick_max}]")
     return 0

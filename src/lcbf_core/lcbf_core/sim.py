@@ -27,7 +27,8 @@ def rk4_step(model, x, u, dt):
 class ScenarioResult:
     """Per control step: t (s), state x, input u, nominal u_nom, h (at the measured state), h_true (the
     active CBF's h at the true state, least over the step's integration steps), filter status, active q,
-    step time (ms), the moving cubes' centres (empty without).  unavoidable: for a collision, the proof that
+    step time (ms), the moving cubes' centres (empty without); h_true None where no true state was at hand
+    (the node demo), and then the summary leaves h_true_min out.  unavoidable: for a collision, the proof that
     no input could have avoided it (reach.prove_unavoidable), {'from_s': t0, 'at_s': t*}, or None."""
 
     t: np.ndarray
@@ -60,7 +61,6 @@ class ScenarioResult:
             'min_clearance_m': round(float(self.min_clearance_m), 4),
             'time_to_goal_s': None if not self.reached_goal else round(float(self.time_to_goal_s), 3),
             'h_min': least(self.h),
-            'h_true_min': least(self.h_true),
             'filter_step_ms': {name: round(float(np.percentile(self.step_ms, pct)), 4)
                                for name, pct in (('p50', 50), ('p99', 99), ('max', 100))},
             'fallback_steps': int(np.sum((statuses != 'ok') & (statuses != 'hold_limited'))),
@@ -68,7 +68,14 @@ class ScenarioResult:
             'steps': len(self.t),
             'method': self.method,
             'seed': int(self.seed),
+            **({} if self.h_true is None else {'h_true_min': least(self.h_true)}),
         }
+
+
+def outside_map(world, points):
+    """Whether any of the positions (..., k) lies more than 1 m outside the map's bounds (left_map)."""
+    return world.bounds is not None and bool(np.any(points < world.bounds[0] - 1.0) or
+                                             np.any(points > world.bounds[1] + 1.0))
 
 
 def least(values):
@@ -166,8 +173,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         if np.linalg.norm(x[pos] - goal) <= goal_tolerance:
             reached, t_goal = True, t + control_period
             break
-        if not np.all(np.isfinite(x)) or (world.bounds is not None and (
-                np.any(x[pos] < world.bounds[0] - 1.0) or np.any(x[pos] > world.bounds[1] + 1.0))):
+        if not np.all(np.isfinite(x)) or outside_map(world, x[pos]):
             left = True
             break
     return ScenarioResult(

@@ -161,3 +161,19 @@ def test_a_walled_in_goal_exits_3_with_one_line_and_no_route(tmp_path, capsys):
     assert code == 3 and summary['no_route'] is True and not summary['reached_goal']
     assert len(err) == 1 and err[0].startswith('lcbf-sim: error: no route from [4.0, 10.0] to [16.0, 10.0]')
     assert '0.5 m down to 0 m' in err[0]
+
+
+def test_left_map_is_measured_and_a_missing_true_h_is_left_out():
+    """What the node demo reports of a recorded track: leaving the map from the positions, no h_true_min without
+    a true state (it used to write left_map false and an all-NaN h_true as constants)."""
+    from lcbf_core.sim import ScenarioResult, outside_map
+    world = CubeWorld([[4.0, 4.0]], [1.0], bounds=([0, 0], [10, 10]))
+    assert not outside_map(world, np.array([[0.0, 0.0], [10.9, 5.0], [-0.9, 9.0]]))
+    assert outside_map(world, np.array([[5.0, 5.0], [11.1, 5.0]]))
+    assert outside_map(world, np.array([[5.0, -1.2]]))
+    result = ScenarioResult(t=np.zeros(1), x=np.zeros((1, 6)), u=np.zeros((1, 2)), u_nom=np.zeros((1, 2)),
+                            h=np.ones(1), h_true=None, status=['ok'], q=np.zeros((1, 2)), step_ms=np.ones(1),
+                            reached_goal=False, collided=False, min_clearance_m=1.0, time_to_goal_s=np.nan,
+                            left_map=True, method='lcbf', seed=0)
+    summary = result.summary()
+    assert 'h_true_min' not in summary and summary['left_map'] is True

@@ -159,7 +159,7 @@ def _watch(rig, procs, model, world, goal, tolerance, out_dir, timeout, domain_i
 
 def _summarise(rig, flight, reached, t_goal, model, world, start, goal, radius, seed, out_dir):
     from lcbf_core.report import write_run
-    from lcbf_core.sim import ScenarioResult
+    from lcbf_core.sim import ScenarioResult, outside_map
 
     rows = flight.rows
     if not rows:
@@ -169,11 +169,11 @@ def _summarise(rig, flight, reached, t_goal, model, world, start, goal, radius, 
     clearance, collided = rig.clearance(world, model, x, radius, out_dir)
     result = ScenarioResult(
         t=t, x=x, u=np.array([r[2] for r in rows]), u_nom=np.array([r[3] for r in rows]),
-        h=np.array([r[4] for r in rows], float), h_true=np.full(len(rows), np.nan), status=[r[5] for r in rows],
+        h=np.array([r[4] for r in rows], float), h_true=None, status=[r[5] for r in rows],
         q=np.array([r[6] for r in rows]),
         step_ms=np.array([r[7] for r in rows]), reached_goal=reached, collided=flight.collided or collided,
         min_clearance_m=float(clearance.min()), time_to_goal_s=t_goal,
-        left_map=False, method='lcbf', seed=seed)
+        left_map=outside_map(world, x[:, list(model.position_index)]), method='lcbf', seed=seed)
     return write_run(out_dir, model, world, result, start, goal, title=rig.title)
 
 

@@ -43,7 +43,7 @@ def test_fit_recovers_the_constants():
     assert abs(r['gain_z'] - 0.7) < 0.02 and abs(r['tau_z'] - 0.25) < 0.01
 
 
-def test_fit_from_an_mcap_recording(tmp_path):
+def test_fit_from_an_mcap_recording(tmp_path, capsys):
     from mcap.writer import Writer
     from rclpy.serialization import serialize_message
 
@@ -66,4 +66,7 @@ def test_fit_from_an_mcap_recording(tmp_path):
     r = fit_tello.fit(*fit_tello.load_recording(str(path)))
     assert abs(r['gain_xy'] - 0.9) < 0.03 and abs(r['tau_xy'] - 0.6) < 0.02
     assert abs(r['gain_z'] - 0.6) < 0.03 and abs(r['tau_z'] - 0.35) < 0.02
-    assert fit_tello.main([str(path)]) == 0
+    assert fit_tello.main([str(path), '--stick-max', '0.7']) == 0
+    printed = capsys.readouterr().out
+    assert 'given, not fitted: stick_max 0.7' in printed       # the fifth constant is not presented as fitted
+    assert printed.strip().endswith(', 0.7]')
