@@ -66,3 +66,19 @@ def test_the_adding_a_model_example_is_the_shipped_model():
         np.testing.assert_allclose(example.bang_bang(axis, -1, rng), shipped.bang_bang(axis, -1, rng))
     assert (example.position_index, example.velocity_commands) == (shipped.position_index, True)
     np.testing.assert_allclose(example.u_max, shipped.u_max)
+
+
+def test_every_table_of_figures_names_the_command_that_produced_it():
+    """A table of measured figures (any but the workspace, topic and parameter tables) is preceded, within its
+    section, by the command that produced it: a make target, or a script or benchmark by its path."""
+    lines = README.splitlines()
+    for i, line in enumerate(lines):
+        if not line.startswith('|') or lines[i - 1].startswith('|'):
+            continue
+        first = line.strip('|').split('|')[0].strip()
+        if first in ('path', 'node', 'parameter'):
+            continue
+        start = max(j for j in range(i) if lines[j].startswith('## '))
+        before = '\n'.join(lines[start:i])
+        assert re.search(r'`make [a-z-]+`|`(bench|scripts)/[a-z_]+\.py`', before), \
+            f'README line {i + 1}: the table "{first} ..." names no command that produced it'

@@ -38,7 +38,8 @@ class Model:
     bang_bang(axis, sign, rng): the planner's nominal input for a move along +-axis.
     body(x) -> RigidBody and state(RigidBody) -> x: the state's pose and motion, exact both ways.
     f_box(lo, hi) -> (lo, hi) and g_box(lo, hi) -> (lo, hi): sound enclosures of f(x) and g(x) over the state
-    box [lo, hi] (interval arithmetic, interval.py), for reachable sets (reach.py).
+    box [lo, hi] (interval arithmetic, interval.py), for reachable sets (reach.py); optional: without them no
+    collision can be proven unavoidable.
     """
 
     name: str
@@ -53,10 +54,10 @@ class Model:
     bang_bang: Callable[[int, int, np.random.Generator], np.ndarray]
     body: Callable[[np.ndarray], RigidBody]
     state: Callable[[RigidBody], np.ndarray]
-    f_box: Callable
-    g_box: Callable
     params: dict = field(default_factory=dict)
     velocity_commands: bool = False
+    f_box: Callable = None
+    g_box: Callable = None
 
     @property
     def n(self) -> int:

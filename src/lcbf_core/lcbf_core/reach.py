@@ -22,7 +22,10 @@ def enclosures(model, x0, h, steps):
     """Boxes (lo, hi) that hold x(i h) for i = 1..steps, from x(0) = x0, for every measurable input signal in
     [u_min, u_max]: first-order validated integration.  Each step finds an a priori box E over [t, t + h] with
     X + [0, h] F(E) inside E (then every solution stays in E, by Picard-Lindelof), F = model.dynamics_box,
-    and takes X + h F(E).  Stops early (fewer boxes) where no such E is found, as where tan is unbounded."""
+    and takes X + h F(E).  Stops early (fewer boxes) where no such E is found, as where tan is unbounded, and
+    gives none for a model without f_box and g_box."""
+    if model.f_box is None or model.g_box is None:
+        return
     lo = hi = np.asarray(x0, float)
     for _ in range(steps):
         flo, fhi = model.dynamics_box(lo, hi)

@@ -8,7 +8,7 @@ from lcbf_core.moving import MovingCubes, MovingTruth
 from lcbf_core.reach import enclosures, prove_unavoidable
 from lcbf_core.sim import rk4_step, run_scenario
 
-MODELS = ('planar_two_rotor', 'uav10', 'tello_translational', 'velocity_setpoint')
+MODELS = [name for name in models.names() if models.get(name).f_box is not None]     # every shipped model
 
 
 def random_box(model, rng, width):
@@ -39,6 +39,7 @@ def test_interval_trigonometry_holds_every_sample(name):
 
 @pytest.mark.parametrize('name', MODELS)
 def test_each_models_boxes_hold_f_g_and_the_dynamics_at_every_sample(name):
+    assert len(MODELS) == 4
     model, rng = models.get(name), np.random.default_rng(2)
     for width in (0.01, 0.3, 1.5):
         for _ in range(20):
