@@ -7,8 +7,10 @@ in the same run).  A probe measures, for 20 s:
   - the safety_filter timer's period jitter (p99 of |interval - 10 ms| over its last 1000 ticks, from
     its /diagnostics; only reports whose 10 s window lies wholly after the warm-up count), in the
     suite and again with safety_filter and map_server alone (the idle machine of the target);
-  - the CPU of safety_filter and of the relay, from /proc/<pid>/stat, in % of one core.
-Targets: latency p99 <= 5 ms, jitter p99 <= 1 ms on the idle machine, safety_filter CPU <= 30%.
+  - the CPU of safety_filter and of the relay, from /proc/<pid>/stat, in % of one core;
+  - at the end, the time from SIGINT to the exit of the last of the four nodes.
+Targets: latency p99 <= 5 ms, jitter p99 <= 1 ms on the idle machine, safety_filter CPU <= 30%, exits
+within 0.5 s.
 """
 import os
 import subprocess
@@ -120,7 +122,10 @@ def main():
         lat, jitter = probe.lat, probe.jitter_after_warmup()
     finally:
         probe.close()
-        stop_nodes(procs)
+        stop_nodes({'relay': procs.pop('relay')})
+        signalled = time.monotonic()
+        codes = stop_nodes(procs)       # SIGINT to all four, then waits for each: the slowest's exit
+        exit_s = time.monotonic() - signalled
 
     f, r = np.array(lat['/cmd/safe']), np.array(lat['/bench/relay'])
     rate = len(f) / elapsed
@@ -138,11 +143,14 @@ def main():
           f'{cpu["relay"]:12.1f} | {"-":>12} | {cpu["safety_filter"] / max(cpu["relay"], 0.1):9.2f} |')
     print('(baseline: bench/relay_node.py, the cheapest /odom -> stamped command node, in the same run; '
           'jitter: the median of the node\'s rolling p99)')
+    print(f'SIGINT to the exit of the last of the four nodes: {exit_s:.2f} s, exit codes {codes}')
     checks = [(f'latency p99 <= 5 ms (got {np.percentile(f, 99):.2f})', np.percentile(f, 99) <= 5.0),
               (f'timer jitter p99 <= 1 ms, filter alone (got {np.median(idle_jitter):.3f})',
                np.median(idle_jitter) <= 1.0),
               (f'safety_filter CPU <= 30% (got {cpu["safety_filter"]:.1f}%)', cpu['safety_filter'] <= 30.0),
-              (f'/cmd/safe at 100 +/- 5 Hz (got {rate:.1f})', 95 <= rate <= 105)]
+              (f'/cmd/safe at 100 +/- 5 Hz (got {rate:.1f})', 95 <= rate <= 105),
+              (f'every node exits 0 within 0.5 s of SIGINT (got {exit_s:.2f} s)',
+               exit_s <= 0.5 and set(codes.values()) == {0})]
     for text, ok in checks:
         print(f'{"PASS" if ok else "FAIL"}  {text}')
     return 0 if all(ok for _, ok in checks) else 1

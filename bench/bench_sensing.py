@@ -2,17 +2,23 @@
 20 000-point cloud (hits alone, and with the rays' clearing), and the filter step while the map it knows
 is updated at 2 Hz from such scans, against the same flight on the static map (same run, interleaved).
 As in the safety_filter node, each map update is prepared off the control path (the map worker's half,
-not timed) and adopted inside the timed step.
+not timed) and adopted inside the timed step (the adoption is also timed alone).  Last, reading a
+100 000-cube map message from its serialised bytes into a CubeWorld, as planner and sim_plant do in their
+map callback.
 """
 import sys
 import time
 
 import numpy as np
+from builtin_interfaces.msg import Time
+from rclpy.serialization import serialize_message
 
 from lcbf_core import CubeWorld, LyapunovCBFFilter, clf, models
 from lcbf_core.maps import random_cubes
 from lcbf_core.sensing import RangeSensor, VoxelMap, cast_rays, lidar_directions
 from lcbf_core.sim import rk4_step
+from lcbf_ros.conversions import world_from_markers, world_to_markers
+from lcbf_ros.marker_cdr import read_marker_array
 
 BOUNDS = (np.zeros(3), np.full(3, 30.0))
 
@@ -49,7 +55,7 @@ def main():
     K = clf.lqr_gain(model, P)
     goal = np.array([27.0, 27.0, 27.0])
     x = model.equilibrium([2.0, 2.0, 2.0])
-    steps_static, steps_sensed = [], []
+    steps_static, steps_sensed, adopts = [], [], []
     update = None
     for i in range(3000):
         t = i * 0.01
@@ -65,6 +71,7 @@ def main():
             t0 = time.perf_counter()
             if filt is sensed and update is not None:
                 sensed.adopt_world(update)
+                adopts.append((time.perf_counter() - t0) * 1e3)
                 update = None
             out = filt.step(t, x, u_nom)
             times.append((time.perf_counter() - t0) * 1e3)
@@ -73,6 +80,11 @@ def main():
         for _ in range(10):
             x = rk4_step(model, x, u, 0.001)
     p99_static, p99_sensed = np.percentile(steps_static, 99), np.percentile(steps_sensed, 99)
+
+    rng = np.random.default_rng(0)
+    big = CubeWorld(rng.uniform(20, 300, (100000, 3)), np.full(100000, 2.0), bounds=(np.zeros(3), np.full(3, 300.0)))
+    data = serialize_message(world_to_markers(big, Time()))
+    t_read = timed(lambda: world_from_markers(3, read_marker_array(data)), 10)
     rows = [('ray casting, 10 000 rays, 300 cubes (ms)', t_cast, 95),
             (f'voxelising {len(cloud)} points, hits only (ms)', t_hits, 95),
             (f'voxelising {len(cloud)} points, with clearing (ms)', t_clear, 95)]
@@ -81,6 +93,10 @@ def main():
     print(f'filter step, static map:             p50 {np.percentile(steps_static, 50):.3f}  p99 {p99_static:.3f} ms')
     print(f'filter step, map from the lidar, 2 Hz: p50 {np.percentile(steps_sensed, 50):.3f}  p99 {p99_sensed:.3f} '
           f'ms ({len(voxels.occupied_centers())} voxels at the end)')
+    print(f'adopting a prepared map update (DCache.adopt), {len(adopts)} updates: p50 {1e3 * np.median(adopts):.0f} '
+          f'max {1e3 * np.max(adopts):.0f} us')
+    print(f'reading a 100 000-cube map message ({len(data) / 1e6:.1f} MB) into a CubeWorld: p50 '
+          f'{np.percentile(t_read, 50):.0f} max {t_read.max():.0f} ms')
     checks = [('ray casting p95 <= 20 ms', np.percentile(t_cast, 95) <= 20.0),
               ('voxelising 20 000 points p95 <= 10 ms (hits only)', np.percentile(t_hits, 95) <= 10.0),
               ('filter p99 <= 1 ms with the map updated at 2 Hz', p99_sensed <= 1.0),

@@ -84,15 +84,15 @@ def test_a_cube_crossing_the_route_is_avoided(launch, domain_id, tmp_path):
     start, goal = [1.5, 1.5, 1.5], [8.5, 8.5, 8.5]
     obstacles = [{'center': [5, 5, 5], 'size': 2.0}, {'center': [3, 7, 4], 'size': 2.0},
                  {'center': [7, 3, 6], 'size': 2.0}, {'center': [5, 5, 8.5], 'size': 2.0},
-                 # a 1 m cube that crosses the start-goal diagonal below the static cube at (5, 5, 5)
-                 {'center': [8.0, 1.5, 2.5], 'size': 1.0, 'velocity': [-0.5, 0.5, 0.15]}]
+                 # a 1 m cube that goes to and fro along y across the route, where it leaves the start
+                 {'center': [2.75, 6.0, 2.75], 'size': 1.0, 'velocity': [0.0, -0.5, 0.0]}]
     odom, _, gaps, collided = fly(launch, domain_id, tmp_path, obstacles, start, goal, 60.0)
     print(f'crossing cube: closest {gaps.min():.3f} m from the robot centre')
     assert np.linalg.norm(np.array(odom[-1][1]) - goal) <= 0.5, f'stopped at {odom[-1][1]}'
     assert not any(collided) and gaps.min() > RADIUS
-    # How near it comes depends on the start-up timing (0.9-1.8 m seen): this checks that nothing hits on
-    # the way, not a close dodge (the next test, and test_moving.py in lcbf-sim, do that).
-    assert gaps.min() < 2.5, 'the cube never came near: the test flew past it'
+    # The cube, 4.5 m from the start, crosses where the robot flies out: it passes within
+    # 1.2 m (0.86 m seen; the route goes round the cells it will cover), or the test flew past it.
+    assert gaps.min() <= 1.2, 'the cube never came near'
 
 
 def test_a_robot_waiting_in_a_cubes_path_steps_aside(launch, domain_id, tmp_path):

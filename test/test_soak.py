@@ -1,6 +1,7 @@
 """Soak: the node suite over DDS flies back and forth between two goals for LCBF_SOAK_SECONDS (60 s in
 `make test`, 30 minutes in `make soak`): memory of every node grows by <= 20 MB, cmd/safe keeps its
-100 Hz (p99 interval <= 20 ms), no collision, and nothing is left in /dev/shm after the nodes stop."""
+100 Hz (p99 interval <= 20 ms), no collision, and no file that was not in /dev/shm before
+the run is left there after the nodes stop."""
 import os
 import time
 
@@ -13,7 +14,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from std_msgs.msg import Bool
 
-from lcbf_ros.processes import stale_shared_memory, stop_nodes
+from lcbf_ros.processes import left_behind, shm_files, stop_nodes
 from lcbf_ros.qos import LATCHED, STREAM
 
 SECONDS = float(os.environ.get('LCBF_SOAK_SECONDS', '60'))
@@ -28,11 +29,12 @@ def rss_mb(pid):
 
 @pytest.mark.timing
 def test_soak(small_config, launch, domain_id):
+    before = shm_files()
     procs = launch(small_config)
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node('soak_probe', context=ctx)
     try:
-        node = rclpy.create_node('soak_probe', context=ctx)
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         stamps, positions, collided = [], [], []
@@ -69,7 +71,8 @@ def test_soak(small_config, launch, domain_id):
         assert np.percentile(intervals, 99) <= 20.0 and 95 <= len(stamps) / SECONDS <= 105
         assert all(p.poll() is None for p in procs.values())
     finally:
+        node.destroy_node()             # the probe's DDS participant and its /dev/shm files go with it
         rclpy.try_shutdown(context=ctx)
     codes = stop_nodes(procs)
     assert all(code == 0 for code in codes.values()), codes
-    assert stale_shared_memory() == []
+    assert left_behind(before) == []

@@ -121,6 +121,44 @@ def remove_stale_shared_memory():
             pass
 
 
+def shm_files(shm='/dev/shm'):
+    """The names of the files in shm now: what left_behind() checks a run against."""
+    return set(os.listdir(shm))
+
+
+def _locked_files():
+    """(device, inode) of every file a live process holds a lock on (/proc/locks; a blocked waiter's
+    line has an extra '->')."""
+    held = set()
+    with open('/proc/locks') as fh:
+        for line in fh:
+            fields = [f for f in line.split() if f != '->']
+            if len(fields) > 5 and fields[5].count(':') == 2:
+                major, minor, inode = fields[5].split(':')
+                held.add((os.makedev(int(major, 16), int(minor, 16)), int(inode)))
+    return held
+
+
+def left_behind(before, shm='/dev/shm'):
+    """The files in shm that were not in `before` (a shm_files() set) and that no live process owns.
+
+    Files that appeared meanwhile may belong to a process still running (the test's own DDS participant,
+    another program's): Fast DDS guards each segment and port (and the port's `sem.<port>_mutex`) with a
+    lock file `<name>_el` that its owner holds locked while it lives, so a new file whose guard a live
+    process holds is not left behind.  Every other new file is, whatever made it."""
+    held = _locked_files()
+
+    def owned(name):
+        guard = os.path.join(shm, name.removeprefix('sem.').removesuffix('_mutex').removesuffix('_el') + '_el')
+        try:
+            st = os.stat(guard)
+        except OSError:
+            return False
+        return (st.st_dev, st.st_ino) in held
+
+    return sorted(name for name in shm_files(shm) - before if not owned(name))
+
+
 def stop_nodes(procs, timeout=5.0):
     """SIGINT each process group, then SIGKILL what is left; returns the exit codes.  If any process ended
     by a signal (killed here or before), the shared memory it left behind is removed."""

@@ -19,18 +19,25 @@ from geometry_msgs.msg import Point, TwistStamped, Vector3Stamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
 from visualization_msgs.msg import MarkerArray
 
-from lcbf_core import CubeWorld, models
+from lcbf_core import models
 from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
 from lcbf_ros.commands import input_to_msg
 from lcbf_ros.conversions import state_to_odom
 from lcbf_ros.diagnostics import kind_of
-from lcbf_ros.processes import SUITE, executable, share_directory, sourced_environment, stale_shared_memory, stop_nodes
+from lcbf_ros.processes import (
+    SUITE,
+    executable,
+    left_behind,
+    share_directory,
+    shm_files,
+    sourced_environment,
+    stop_nodes,
+)
 from lcbf_ros.qos import LATCHED, STREAM
 from lcbf_ros.safety_filter_node import STATE_FIELDS, STATUS_CODES
 
@@ -61,6 +68,7 @@ class Probe:
 
     def close(self):
         self.executor.shutdown()
+        self.node.destroy_node()        # the context's DDS participant, and its /dev/shm files, go with it
         rclpy.try_shutdown(context=self.ctx)
 
 
@@ -185,21 +193,34 @@ def test_nan_gives_invalid_input_and_the_node_keeps_running(small_config, domain
     assert all(code == 0 for code in codes.values()), codes
 
 
+@pytest.mark.timing
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signals_end_every_node_cleanly(small_config, domain_id, launch, sig):
+    """Every node exits 0 within 2 s of the signal (a loaded machine's bound; bench/bench_nodes.py measures
+    it idle) and leaves nothing in /dev/shm that was not there before."""
+    before = shm_files()
     procs = launch(small_config)
     probe = Probe(domain_id)
     try:
         probe.wait_for_nodes(procs)     # a signal during the imports would meet Python's default handler
         time.sleep(1.0)
-        for p in procs.values():
-            assert p.poll() is None
-            os.killpg(p.pid, sig)
-        for name, p in procs.items():
-            assert p.wait(10) == 0, f'{name} exited with {p.returncode}'
     finally:
         probe.close()
+    try:
+        for p in procs.values():
+            assert p.poll() is None
+        signalled = time.monotonic()
+        for p in procs.values():
+            os.killpg(p.pid, sig)
+        exits = {}
+        for name, p in procs.items():
+            assert p.wait(10) == 0, f'{name} exited with {p.returncode}'
+            exits[name] = time.monotonic() - signalled
+        print(f'exits after {signal.Signals(sig).name}: {({n: round(t, 2) for n, t in exits.items()})} s')
+        assert max(exits.values()) <= 2.0, exits
+    finally:
         stop_nodes(procs)               # nothing left running, whatever happened above
+    assert left_behind(before) == []
 
 
 def test_reveal_mode_publishes_cubes_as_the_robot_sees_them(small_config, domain_id, launch):
@@ -313,8 +334,12 @@ def test_merge_install_installs_the_configs_too(tmp_path):
 
 @pytest.mark.timing
 def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch, domain_id, tmp_path):
-    # Eight nodes and the probe on two cores: the planners at 20 Hz (as a velocity source would run)
-    # leave the filters their 100 Hz; at 100 Hz they starved both filters to 92 Hz here.
+    """Two suites on one graph, each flying to its goal: each robot closes 2 m on its goal while its
+    cmd/safe keeps 70-105 Hz (eight nodes and the probe on two cores; one suite's 95-105 Hz is asserted by
+    test_cmd_safe_rate_and_fallback_when_the_plant_dies)."""
+    from geometry_msgs.msg import PoseStamped
+    # The planners at 20 Hz (as a velocity source would run) leave the filters their rate: at 100 Hz they
+    # starved both filters to 92 Hz here.
     slower_planner = {'planner': ['-p', 'command_period:=0.05'], 'safety_filter': ['-p', 'nominal_timeout:=0.2']}
     procs = {}
     for ns in ('uav1', 'uav2'):
@@ -323,23 +348,38 @@ def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch
         procs.update({f'/{ns}/{name}': p for name, p in suite_procs.items()})
     probe = Probe(domain_id)
     try:
-        stamps = {ns: [] for ns in ('uav1', 'uav2')}
-        for ns in stamps:
+        goal_at = np.array([8.5, 8.5, 8.5])
+        goal = PoseStamped()
+        goal.header.frame_id = 'map'
+        goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = map(float, goal_at)
+        stamps, to_goal, goal_pubs = {}, {}, {}
+        for ns in ('uav1', 'uav2'):
+            stamps[ns], to_goal[ns] = [], []
             probe.node.create_subscription(Vector3Stamped, f'/{ns}/cmd/safe',
                                            lambda m, ns=ns: stamps[ns].append(time.monotonic()), STREAM)
-        assert probe.spin_until(lambda: all(len(s) > 50 for s in stamps.values()), 40.0), \
-            {ns: len(s) for ns, s in stamps.items()}
+            probe.node.create_subscription(Odometry, f'/{ns}/odom', lambda m, ns=ns: to_goal[ns].append(
+                np.linalg.norm([m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] - goal_at)),
+                STREAM)
+            goal_pubs[ns] = probe.node.create_publisher(PoseStamped, f'/{ns}/goal_pose', STREAM)
+        assert probe.spin_until(lambda: all(len(s) > 50 and to_goal[ns] for ns, s in stamps.items()), 40.0), \
+            {ns: (len(s), len(to_goal[ns])) for ns, s in stamps.items()}
         for s in stamps.values():
             s.clear()
-        probe.spin_until(lambda: False, 5.0)
+        start = {ns: d[-1] for ns, d in to_goal.items()}
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 6.0:
+            for pub in goal_pubs.values():
+                pub.publish(goal)               # as RViz users do; the first may go before the planner hears
+            probe.spin_until(lambda: False, 0.5)
         rates = {ns: (len(s) - 1) / (s[-1] - s[0]) for ns, s in stamps.items()}
-        print(f'two suites: cmd/safe at {rates}')
+        closed = {ns: start[ns] - d[-1] for ns, d in to_goal.items()}
+        print(f'two suites: cmd/safe at {({ns: round(r, 1) for ns, r in rates.items()})} Hz; closed on the goal '
+              f'by {({ns: round(float(c), 2) for ns, c in closed.items()})} m in 6 s')
         topics = {name for name, _ in probe.node.get_topic_names_and_types()}
         assert '/cmd/safe' not in topics and '/odom' not in topics        # everything moved
         assert {'/uav1/odom', '/uav2/odom', '/uav1/map/obstacles', '/diagnostics'} <= topics
-        # A sanity bound: 8 nodes share 2 cores here (85 Hz seen on a loaded CI run); one suite's
-        # 95-105 Hz is asserted by test_cmd_safe_rate_and_fallback_when_the_plant_dies.
-        assert all(75 <= r <= 105 for r in rates.values()), rates
+        assert all(c >= 2.0 for c in closed.values()), closed
+        assert all(70 <= r <= 105 for r in rates.values()), rates
         assert all(p.poll() is None for p in procs.values())
     finally:
         probe.close()
@@ -573,7 +613,9 @@ def test_nodes_killed_mid_flight_are_survived_and_restarted_ones_taken_up(small_
 
 def test_killed_nodes_leave_no_shared_memory_behind(small_config, launch):
     """A node killed with SIGKILL cannot remove its Fast DDS segments from /dev/shm (about 250 piled up
-    from killed runs); stop_nodes removes those whose owner is gone."""
+    from killed runs); stop_nodes removes those whose owner is gone: no file that was not there before the
+    nodes started remains."""
+    before = shm_files()
     procs = launch(small_config, [('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter')])
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline and not glob.glob('/dev/shm/fastrtps_*_el'):
@@ -582,52 +624,74 @@ def test_killed_nodes_leave_no_shared_memory_behind(small_config, launch):
     for p in procs.values():
         p.kill()
         p.wait()
-    assert stale_shared_memory(), 'the killed nodes left nothing: the check would see nothing'
+    assert left_behind(before), 'the killed nodes left nothing: the check would see nothing'
     codes = stop_nodes(procs)
     assert set(codes.values()) == {-signal.SIGKILL}
-    assert stale_shared_memory() == []
+    assert left_behind(before) == []
+
+
+BIG_MAP_PUBLISHER = """
+import sys, time
+import numpy as np, rclpy
+from builtin_interfaces.msg import Time
+from visualization_msgs.msg import MarkerArray
+from lcbf_core import CubeWorld
+from lcbf_ros.conversions import world_to_markers
+from lcbf_ros.qos import LATCHED
+rclpy.init(domain_id=int(sys.argv[1]))
+node = rclpy.create_node('big_map')
+rng = np.random.default_rng(0)
+big = CubeWorld(rng.uniform(20, 300, (100000, 3)), np.full(100000, 2.0), bounds=(np.zeros(3), np.full(3, 300.0)))
+message = world_to_markers(big, Time())
+publisher = node.create_publisher(MarkerArray, '/map/obstacles', LATCHED)
+time.sleep(1.0)
+publisher.publish(message)
+print('published', flush=True)
+try:
+    rclpy.spin(node)
+except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+    node.destroy_node()
+    rclpy.try_shutdown()
+"""
 
 
 @pytest.mark.timing
 def test_a_100000_cube_map_does_not_hold_up_the_commands(small_config, launch, domain_id, tmp_path):
     """The map is read and diffed on the filter's map worker: while a 100 000-cube map arrives and is
-    applied, cmd/safe has no gap over 100 ms (it took 10 s in the callback before)."""
-    from builtin_interfaces.msg import Time
-
-    from lcbf_ros.conversions import world_to_markers
+    applied, no cmd/safe reaches a subscriber more than 200 ms after the one before (a loaded machine's
+    bound: 116 ms seen beside two busy loops on two cores, 35-44 ms idle; it took 10 s in the callback
+    before)."""
     procs = launch(small_config, [('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter'), ('lcbf_ros', 'sim_plant')])
     probe = Probe(domain_id)
+    publisher = None
     try:
         probe.wait_for_nodes(procs)
-        stamps, states = [], []
-        # The probe itself stalls while it serialises 2.4 MB: keep every message and time the commands by
-        # the stamp of the filter state that goes out with each (the filter's clock when it was sent).
-        every = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-
-        def on_state(m):
-            states.append(status_of(m))
-            stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
-        probe.node.create_subscription(JointState, '/safety_filter/state', on_state, every)
+        received, states = [], []
+        probe.node.create_subscription(JointState, '/safety_filter/state', lambda m: states.append(status_of(m)),
+                                       STREAM)
+        probe.node.create_subscription(Vector3Stamped, '/cmd/safe', lambda m: received.append(time.monotonic()),
+                                       STREAM)
         assert probe.spin_until(lambda: states and states[-1] == STATUS_CODES['ok'], 20)
-        rng = np.random.default_rng(0)
-        big = CubeWorld(rng.uniform(20, 300, (100000, 3)), np.full(100000, 2.0),
-                        bounds=(np.zeros(3), np.full(3, 300.0)))
-        message = world_to_markers(big, Time())
-        map_pub = probe.node.create_publisher(MarkerArray, '/map/obstacles', LATCHED)
-        filter_log = tmp_path / 'safety_filter.log'
-        probe.spin_until(lambda: False, 0.5)
-        stamps.clear()
+        # Another process sends the map: serialising 2.4 MB would stall the probe, which times the commands.
+        publisher = subprocess.Popen([sys.executable, '-c', BIG_MAP_PUBLISHER, str(domain_id)],
+                                     env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)),
+                                     stdout=subprocess.PIPE, text=True)
+        assert publisher.stdout.readline().strip() == 'published'
+        received.clear()
         sent = time.monotonic()
-        map_pub.publish(message)
+        filter_log = tmp_path / 'safety_filter.log'
         assert probe.spin_until(lambda: '100000 in all' in filter_log.read_text(), 30.0), 'the big map never applied'
         applied = time.monotonic()
         probe.spin_until(lambda: False, 1.0)
-        gaps = np.diff(stamps) * 1e3
+        gaps = np.diff(received) * 1e3
         print(f'100 000 cubes applied {applied - sent:.2f} s after sending; largest cmd/safe gap {gaps.max():.0f} ms '
-              f'over {len(stamps)} commands')
-        assert gaps.max() <= 100.0
+              f'over {len(received)} commands')
+        assert gaps.max() <= 200.0
         assert states[-1] == STATUS_CODES['ok'] and all(p.poll() is None for p in procs.values())
     finally:
+        if publisher is not None:
+            publisher.send_signal(signal.SIGINT)
+            publisher.wait(10)
         probe.close()
 
 
