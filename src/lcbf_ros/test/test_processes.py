@@ -314,6 +314,7 @@ def test_demo_runs_from_any_directory_with_no_arguments(node_env, tmp_path):
     assert summary['steps'] > 300 and not summary['collided'], result.stderr
     assert summary['node_exit_codes'] == {'map_server': 0, 'sim_plant': 0, 'safety_filter': 0, 'planner': 0}
     assert summary['recorded_messages']['/map/obstacles'] == 1
+    assert 'h_true_min' not in summary and summary['left_map'] is False   # measured, or left out: no constants
 
 
 def test_merge_install_installs_the_configs_too(tmp_path):
