@@ -11,6 +11,10 @@ nominals are then replayed, on one core, through
   - the first filter with 10 cubes of 1 m moving at 1 m/s across the corridor (docs/moving.md),
   - the straightforward Algorithm 1 (lcbf_core.reference), every 10th step.
 The four filters step in turn along the same states, so noise hits them alike.
+Then cold steps: each a jump to an unseen free place (a reset first), as after a reset, a teleport of the
+estimate or a map change that clears the D(q) cache: every point of the switch's lattice box is computed.
+In the small world, in the 100x world and in a voxel map (the cubes near the corridor as 0.25 m surface
+voxels, as a sensor builds them), against the flight p50 of the same run.
 All figures come from the same run; the targets are ratios and absolute bounds.
 """
 import argparse
@@ -82,6 +86,35 @@ def time_filters(cases, xs, us):
     return times * 1e3
 
 
+def surface_voxels(centers, sizes, near, reach, voxel=0.25):
+    """The cubes within `reach` of the points `near` as the voxels (centres, sizes) of their surfaces."""
+    keep = np.min(np.linalg.norm(centers[:, None] - near[None], axis=2), axis=1) < reach
+    out = []
+    for c, s in zip(centers[keep], sizes[keep]):
+        ticks = np.arange(-s / 2 + voxel / 2, s / 2, voxel)
+        grid = np.array(np.meshgrid(ticks, ticks, ticks, indexing='ij')).reshape(3, -1).T
+        out.append(c + grid[np.abs(grid).max(axis=1) > s / 2 - voxel])
+    points = np.vstack(out)
+    return points, np.full(len(points), voxel)
+
+
+def time_cold(filt, solid, model, steps, seed=0, offset=np.zeros(3)):
+    """Step times (ms) of `steps` cold steps: each a reset and a jump to a place not seen before, free in the
+    world of solid cubes `solid` (offset: where the flight's tile is in it)."""
+    rng, times = np.random.default_rng(seed), []
+    lo, hi = (np.array([1.0, 1.0, 1.0]), np.array([29.0, 29.0, 29.0]))
+    for i in range(steps):
+        p = rng.uniform(lo, hi)
+        while solid.distance(p + offset, max_range=1.0)[0] < 0.6:
+            p = rng.uniform(lo, hi)
+        filt.reset()
+        x = model.equilibrium(p + offset)
+        t0 = time.perf_counter()
+        filt.step(i * 0.01, x, model.u_eq)
+        times.append(time.perf_counter() - t0)
+    return np.array(times) * 1e3
+
+
 def time_reference(ref, xs, us, every):
     times = []
     for x, u in zip(xs[::every], us[::every]):
@@ -101,6 +134,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--steps', type=int, default=2500)
     parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--cold', type=int, default=300, help='cold steps per world')
     args = parser.parse_args()
     if hasattr(os, 'sched_setaffinity'):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -129,6 +163,11 @@ def main():
                                                                ('b', 'dq', 'robot_radius', 'gamma', 'eps')}),
                            xs, us, every=10)
     p50_small = np.percentile(t_small, 50)
+    voxels = CubeWorld(*surface_voxels(centers, sizes, xs[::50][:, list(model.position_index)], 8.0),
+                       bounds=(np.zeros(3), np.full(3, 30.0)), walls=True)
+    cold = {name: time_cold(LyapunovCBFFilter(model, P, world, **TABLE_I_B), solid, model, args.cold, offset=off)
+            for name, world, solid, off in (('small', walled, walled, np.zeros(3)), ('large', large, large, offset),
+                                            ('voxels', voxels, walled, np.zeros(3)))}
 
     print(f'trajectory: {len(xs)} steps of 10 ms, minimum clearance {clearance.min():.3f} m, '
           f'{np.mean(clearance < 1.0) * 100:.0f}% of steps within 1 m of a cube')
@@ -139,6 +178,9 @@ def main():
     print(row("paper's filter, 30 m world", t_paper, p50_small))
     print(row('filter, 30 m world, 10 moving cubes', t_moving, p50_small))
     print(row('reference Algorithm 1, 30 m world', t_ref, p50_small))
+    print(row(f'cold, 30 m world, {len(small)} cubes', cold['small'], p50_small))
+    print(row(f'cold, 300 m world, {len(large)} cubes', cold['large'], p50_small))
+    print(row(f'cold, voxel map, {len(voxels)} voxels', cold['voxels'], p50_small))
 
     speedup = np.percentile(t_ref, 50) / p50_small
     scale = np.percentile(t_large, 50) / p50_small
@@ -150,6 +192,13 @@ def main():
         (f'10 moving cubes: p99 <= 1 ms (got {np.percentile(t_moving, 99):.3f}; static '
          f'{np.percentile(t_small, 99):.3f})', np.percentile(t_moving, 99) <= 1.0),
     ]
+    for name, t in cold.items():
+        checks += [(f'cold steps, {name}: p50 <= 5x the flight p50 (got {np.percentile(t, 50) / p50_small:.1f}x)',
+                    np.percentile(t, 50) <= 5 * p50_small),
+                   (f'cold steps, {name}: p99 <= 10x the flight p50 (got {np.percentile(t, 99) / p50_small:.1f}x)',
+                    np.percentile(t, 99) <= 10 * p50_small)]
+    cold_scale = np.percentile(cold['large'], 50) / np.percentile(cold['small'], 50)
+    checks.append((f'cold steps: 300 m world p50 <= 1.3x the 30 m world (got {cold_scale:.2f}x)', cold_scale <= 1.3))
     for text, ok in checks:
         print(f'{"PASS" if ok else "FAIL"}  {text}')
     return 0 if all(ok for _, ok in checks) else 1
