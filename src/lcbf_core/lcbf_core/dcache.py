@@ -23,7 +23,7 @@ CHUNK = 16
 # by one took seconds.  A voxel map from a sensor changes hundreds at a time.
 CLEAR_ALL_ABOVE = 4096
 BATCH = 512             # points per compute() call in prepare(): (points x near cubes) arrays stay small
-PAIRS_AT_ONCE = 65536   # (point, cube) pairs under which compute() takes one ball query for its whole batch
+PAIRS_AT_ONCE = 4096    # (point, cube) pairs under which compute() takes one ball query for its whole batch
 
 
 @dataclass
@@ -57,21 +57,14 @@ class DCache:
 
     def compute(self, q, world=None):
         """D (K,) at lattice positions q (K, k) from the world (default: the one in use), uncached: eq. (11).
-        The min runs over the cubes of _near_groups, which hold every cube that can give m < b."""
+        The min runs over the cubes of _near_pairs, which hold every cube that can give m < b."""
         world = self.world if world is None else world
         D = np.full(len(q), self.b)
         if len(world):
             half, half_max = self._grown_half(world)
-            groups = [(idx, near) for idx, near in self._near_groups(q, world, half, half_max) if len(near)]
-            if groups:                      # one margin call for every (point, cube) pair; then a min per point
-                m = self.margin(np.concatenate([(world.centers[near][None] - q[idx][:, None]).reshape(-1, self.k)
-                                                for idx, near in groups]),
-                                np.concatenate([np.tile(half[near], len(idx)) for idx, near in groups]))
-                start = 0
-                for idx, near in groups:
-                    stop = start + len(idx) * len(near)
-                    D[idx] = np.minimum(D[idx], m[start:stop].reshape(len(idx), len(near)).min(axis=1))
-                    start = stop
+            rows, cols = self._near_pairs(q, world, half, half_max)
+            if len(rows):
+                np.minimum.at(D, rows, self.margin(world.centers[cols] - q[rows], half[cols]))
         if world.walls:
             D = np.minimum(D, self.margin.walls(q, *world.bounds, self.robot_radius))
         self.points_computed += len(q)
@@ -86,45 +79,29 @@ class DCache:
             grown = self._grown = world, half, float(half.max())
         return grown[1], grown[2]
 
-    def _near_groups(self, q, world, half, half_max):
-        """Groups (point indices, cube indices) of q (K, k) that hold, for each point, every cube with m < b.
+    def _near_pairs(self, q, world, half, half_max):
+        """(point, cube) index pairs (rows, cols) holding, for each point of q (K, k), every cube with m < b.
 
         A cube with m < U has 0.5 lam |gap|^2 < U, so its centre is within sqrt(2 U / lam) + sqrt(k) half_max
-        of q.  For a group of points that holds within that plus the group's half-diagonal of its centre: one
-        ball query per group, and every point of the group takes every cube found.  The batch is one group
-        with U = b; a group that would make more than PAIRS_AT_ONCE pairs is split in two along its longest side
-        (down to single points), with U the largest of its points' upper bounds: each point's nearest centre
-        gives a cube whose point nearest q bounds m above (capped at b).  A slab of the lattice box among a
-        few cubes takes one query; a voxel map, hundreds of cubes near, smaller groups with tighter balls.
-        half (N,), half_max: the grown half-edges (_grown_half).  Every point is in one group."""
+        of q.  With U = b that holds for the whole batch within that plus the batch's half-diagonal of its
+        centre: one ball query, and every point takes every cube found, when they make at most PAIRS_AT_ONCE
+        pairs (a few cubes near a slab of the lattice box).  Otherwise (a voxel map: hundreds of cubes near)
+        each point's nearest centre gives a cube whose point nearest q bounds m above by U (capped at b), and
+        each point queries its own ball of that U.  half (N,), half_max: the grown half-edges (_grown_half)."""
         tree, reach_of_cube = world.centre_tree, np.sqrt(self.k) * half_max + 1e-9
-        upper, groups, done = None, [np.arange(len(q))], []
-        while groups:
-            idx = groups.pop()
-            points = q[idx]
-            lo, hi = points.min(axis=0), points.max(axis=0)
-            bound = self.b if upper is None else float(upper[idx].max())
-            near = np.asarray(tree.query_ball_point(0.5 * (lo + hi), np.sqrt(2.0 * bound / self.lam) + reach_of_cube
-                                                    + 0.5 * np.linalg.norm(hi - lo)), int)
-            if len(near) * len(idx) <= PAIRS_AT_ONCE or np.array_equal(lo, hi):
-                done.append((idx, near))
-            elif upper is None:
-                upper = self._upper_bounds(q, world, half, tree)
-                groups.append(idx)
-            else:
-                axis = int(np.argmax(hi - lo))
-                lower = points[:, axis] <= 0.5 * (lo[axis] + hi[axis])
-                groups += [idx[lower], idx[~lower]]
-        return done
-
-    def _upper_bounds(self, q, world, half, tree):
-        """U (K,) >= min over cubes of m at each point of q: m at the nearest centre's cube's point nearest q,
-        capped at b."""
+        lo, hi = q.min(axis=0), q.max(axis=0)
+        near = tree.query_ball_point(0.5 * (lo + hi), self.reach + reach_of_cube + 0.5 * np.linalg.norm(hi - lo))
+        if len(near) * len(q) <= PAIRS_AT_ONCE:
+            return np.repeat(np.arange(len(q)), len(near)), np.tile(np.asarray(near, int), len(q))
         _, nn = tree.query(q)
         delta = world.centers[nn] - q
         h = half[nn, None]
         nearest = np.minimum(np.maximum(0.0, delta - h), delta + h)
-        return np.minimum(0.5 * np.einsum('kd,de,ke->k', nearest, self.M, nearest), self.b)
+        upper = np.minimum(0.5 * np.einsum('kd,de,ke->k', nearest, self.M, nearest), self.b)
+        near = tree.query_ball_point(q, np.sqrt(2.0 * upper / self.lam) + reach_of_cube)
+        counts = np.fromiter(map(len, near), int, len(q))
+        return np.repeat(np.arange(len(q)), counts), np.fromiter(itertools.chain.from_iterable(near), int,
+                                                                  counts.sum())
 
     def _pieces(self, lo, hi):
         """(chunk key, slice in chunk, slice in box) for the chunks covering lattice box lo..hi."""
