@@ -46,4 +46,5 @@ def tan(lo, hi):
 
 
 def contains(outer_lo, outer_hi, lo, hi):
+    """Whether the box [lo, hi] lies inside [outer_lo, outer_hi]."""
     return bool(np.all(outer_lo <= lo) and np.all(hi <= outer_hi))

@@ -1,7 +1,8 @@
 """Reachable sets of a model under every input in its box, and the proof that a collision was unavoidable.
 
-A collision counts against the filter unless `prove_unavoidable` shows that, from the true state at the last
-moment the filter was told the cubes, no input signal in the box keeps the robot out of every obstacle: at some
+A collision counts against the filter unless `prove_unavoidable` shows that, from a true state the caller picks
+(sim.run_scenario: the first update after the last bounce of a cube near the robot, from when the filter knew the
+cubes' motion exactly), no input signal in the box keeps the robot out of every obstacle: at some
 time t*, the box that holds every reachable position lies inside the union of the obstacles (each cube grown by
 the robot's radius, the walls), so every trajectory is in collision by t*.  Sound, not complete: an
 unproven collision may still have been unavoidable, and then it counts against the filter all the same.
