@@ -409,7 +409,14 @@ class NominalPlanner:
         self._hold_due = self.moving is not None     # _hold_point works it out again for these cubes
 
     def set_goal(self, goal):
-        self.goal = np.asarray(goal, float)
+        """Fly to `goal` from now on.  The goal already held (within 1 mm) changes nothing, so a goal sent
+        again and again (a UI at 10 Hz) neither restarts the search nor resets the progress monitor; except
+        when stuck, where sending it again is how to try again."""
+        goal = np.asarray(goal, float)
+        if self.goal is not None and not self._stuck and goal.shape == self.goal.shape \
+                and np.linalg.norm(goal - self.goal) <= 1e-3:
+            return
+        self.goal = goal
         self._forget_route()
 
     def _forget_route(self):

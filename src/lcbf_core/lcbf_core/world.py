@@ -121,15 +121,16 @@ class CubeWorld:
         """Euclidean distance (P,) from each point (P, k) to the nearest cube, or face of the bounds when
         they are walls (0 inside a cube, negative outside walls).
 
-        With max_range, only cubes within max_range of each point are examined
-        (through the spatial index) and farther answers are capped at max_range.
+        With max_range, only the cubes within max_range of the points' bounding box are examined (one
+        query of the spatial index: meant for points close together, as one tick's path) and farther
+        answers are capped at max_range.
         """
         points = np.atleast_2d(np.asarray(points, float))
         if max_range is None:
             d = self._distance_to(points, np.arange(len(self.sizes)))
         else:
-            d = np.array([min(max_range, self._distance_to(p[None], self.query_box(p, p, max_range))[0])
-                          for p in points])
+            near = self.query_box(points.min(axis=0), points.max(axis=0), max_range)
+            d = np.minimum(max_range, self._distance_to(points, near))
         return np.minimum(d, self.wall_distance(points)) if self.walls else d
 
     def _distance_to(self, points, idx):

@@ -184,6 +184,17 @@ def test_spatial_index_matches_brute_force(random_world):
         assert got == set(np.nonzero(hit)[0].tolist())
 
 
+def test_distance_within_a_range_matches_the_full_distance_capped(random_world):
+    """distance(points, max_range): one index query over the points' box, against every cube per point."""
+    world = random_world(5, n=500, extent=50, size=2.0)
+    rng = np.random.default_rng(7)
+    for spread in (0.05, 3.0):
+        for _ in range(50):
+            points = rng.uniform(-50, 50, 3) + rng.uniform(0, spread, (10, 3))
+            np.testing.assert_array_equal(world.distance(points, max_range=1.2),
+                                          np.minimum(1.2, world.distance(points)))
+
+
 def test_cost_per_point_independent_of_map_size(uav, random_world):
     """The cubes examined for a batch of points depend on the neighbourhood, not on N."""
     model, P = uav

@@ -133,17 +133,12 @@ class SimPlant(Node):
         moving = self.moving
         if moving is not None and self.world is not None and self.world.bounds is not None:
             moving = moving.advanced(self.now().nanoseconds * 1e-9 - moving.stamp, self.world.bounds)
+        positions = []
         for _ in range(steps):
             self.x = rk4_step(self.model, self.x, u, dt)
-            if self.world is not None and not self.collided:
-                gap = self.world.distance(self.x[pos], max_range=1.0 + self.params['robot_radius'])[0]
-                if moving is not None:
-                    moving = moving.advanced(dt, self.world.bounds)
-                    gap = min(gap, moving.distance(self.x[pos])[0])
-                if gap <= self.params['robot_radius']:
-                    self.collided = True
-                    self.collision_pub.publish(Bool(data=True))
-                    self.get_logger().error(f'collision at {np.round(self.x[pos], 3).tolist()}')
+            positions.append(self.x[pos])
+        if self.world is not None and not self.collided and positions:
+            self.check_collision(np.array(positions), moving, dt)
         self.sim_time += steps * dt
         if self.clock_pub is not None:
             self.clock_pub.publish(ClockMsg(clock=self.now().to_msg()))
@@ -158,6 +153,20 @@ class SimPlant(Node):
         if self.sensor is not None and self.world is not None and self.sim_time >= self.next_scan:
             self.next_scan = self.sim_time + 1.0 / self.params['sensor_rate']
             self.publish_scan()
+
+    def check_collision(self, positions, moving, dt):
+        """Whether the robot touched a cube at any of `positions` (one per integration step): the static
+        cubes in one query (the tick's cost on a loaded machine), the moving ones step by step."""
+        gaps = self.world.distance(positions, max_range=1.0 + self.params['robot_radius'])
+        if moving is not None:
+            for i, point in enumerate(positions):
+                moving = moving.advanced(dt, self.world.bounds)
+                gaps[i] = min(gaps[i], moving.distance(point)[0])
+        hits = np.flatnonzero(gaps <= self.params['robot_radius'])
+        if hits.size:
+            self.collided = True
+            self.collision_pub.publish(Bool(data=True))
+            self.get_logger().error(f'collision at {np.round(positions[hits[0]], 3).tolist()}')
 
     def publish_scan(self):
         """What the sensor sees from the true state now, in base_link: the true pose's frame."""
