@@ -409,15 +409,13 @@ class NominalPlanner:
         self._hold_due = self.moving is not None     # _hold_point works it out again for these cubes
 
     def set_goal(self, goal):
-        """Fly to `goal` from now on.  The goal already held (within 1 mm) changes nothing, so a goal sent
-        again and again (a UI at 10 Hz) neither restarts the search nor resets the progress monitor; except
-        when stuck, where sending it again is how to try again."""
-        goal = np.asarray(goal, float)
-        if self.goal is not None and not self._stuck and goal.shape == self.goal.shape \
-                and np.linalg.norm(goal - self.goal) <= 1e-3:
-            return
-        self.goal = goal
+        self.goal = np.asarray(goal, float)
         self._forget_route()
+
+    @property
+    def stuck(self):
+        """No progress along any route after max_stalls replans: it holds until a new goal or map."""
+        return self._stuck
 
     def _forget_route(self):
         self.route = self.route_points = self.path = None

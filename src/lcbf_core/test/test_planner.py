@@ -112,22 +112,6 @@ def test_replans_when_off_route_and_reports_no_route():
     np.testing.assert_array_equal(cmd.u, uav.u_eq)
 
 
-def test_the_same_goal_again_keeps_the_route_unless_stuck():
-    uav = models.get('uav10')
-    world = CubeWorld([[5.0, 5.0, 5.0]], [2.0], bounds=([0, 0, 0], [10, 10, 10]))
-    planner = NominalPlanner(uav, world, seed=1)
-    planner.set_goal([9, 9, 9])
-    assert planner.command(uav.equilibrium([1, 1, 1])).replanned
-    route = planner.route
-    planner.set_goal([9, 9, 9.0005])
-    assert planner.route is route and not planner.command(uav.equilibrium([1, 1, 1])).replanned
-    planner._stuck = True
-    planner.set_goal([9, 9, 9])                    # the way to try again
-    assert planner.route is None and planner.command(uav.equilibrium([1, 1, 1])).status == 'following'
-    planner.set_goal([9, 9, 8])
-    assert planner.route is None
-
-
 def test_at_goal_holds_with_lqr():
     uav = models.get('uav10')
     world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [10, 10, 10]))

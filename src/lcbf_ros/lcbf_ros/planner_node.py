@@ -100,6 +100,8 @@ class PlannerNode(Node):
             return self.throttle.warning(f'goal {goal.tolist()} refused: {problem}; keeping goal {kept}')
         if self.planner is None:
             self.get_logger().warning('goal received before the map; keeping it for later')
+        elif self.goal is not None and np.linalg.norm(goal - self.goal) <= 1e-3 and not self.planner.stuck:
+            return      # the goal it has, sent again (a UI at 10 Hz): no new search, the progress monitor kept
         self.goal = goal
         if self.planner is not None:
             self.planner.set_goal(self.goal)
