@@ -23,7 +23,8 @@ CHUNK = 16
 # by one took seconds.  A voxel map from a sensor changes hundreds at a time.
 CLEAR_ALL_ABOVE = 4096
 BATCH = 512             # points per compute() call in prepare(): (points x near cubes) arrays stay small
-PAIRS_AT_ONCE = 4096    # (point, cube) pairs under which compute() takes one ball query for its whole batch
+DENSE_PAIRS = 32768     # (point, cube) pairs under which every point takes every cube near its batch
+NEAREST = 8             # else each point takes its NEAREST cubes, and its own ball only if one beyond can matter
 
 
 @dataclass
@@ -56,15 +57,9 @@ class DCache:
         self.points_computed = 0
 
     def compute(self, q, world=None):
-        """D (K,) at lattice positions q (K, k) from the world (default: the one in use), uncached: eq. (11).
-        The min runs over the cubes of _near_pairs, which hold every cube that can give m < b."""
+        """D (K,) at lattice positions q (K, k) from the world (default: the one in use), uncached: eq. (11)."""
         world = self.world if world is None else world
-        D = np.full(len(q), self.b)
-        if len(world):
-            half, half_max = self._grown_half(world)
-            rows, cols = self._near_pairs(q, world, half, half_max)
-            if len(rows):
-                np.minimum.at(D, rows, self.margin(world.centers[cols] - q[rows], half[cols]))
+        D = self._least_margin(q, world) if len(world) else np.full(len(q), self.b)
         if world.walls:
             D = np.minimum(D, self.margin.walls(q, *world.bounds, self.robot_radius))
         self.points_computed += len(q)
@@ -79,29 +74,52 @@ class DCache:
             grown = self._grown = world, half, float(half.max())
         return grown[1], grown[2]
 
-    def _near_pairs(self, q, world, half, half_max):
-        """(point, cube) index pairs (rows, cols) holding, for each point of q (K, k), every cube with m < b.
+    def _least_margin(self, q, world):
+        """min(b, min over the cubes of m(c - q)) (K,) at the points q (K, k), through the k-d tree of centres.
 
         A cube with m < U has 0.5 lam |gap|^2 < U, so its centre is within sqrt(2 U / lam) + sqrt(k) half_max
-        of q.  With U = b that holds for the whole batch within that plus the batch's half-diagonal of its
-        centre: one ball query, and every point takes every cube found, when they make at most PAIRS_AT_ONCE
-        pairs (a few cubes near a slab of the lattice box).  Otherwise (a voxel map: hundreds of cubes near)
-        each point's nearest centre gives a cube whose point nearest q bounds m above by U (capped at b), and
-        each point queries its own ball of that U.  half (N,), half_max: the grown half-edges (_grown_half)."""
+        of q; with U = b, within that plus the batch's half-diagonal of the batch's centre: one ball query.  When
+        those cubes make at most DENSE_PAIRS pairs with the points, every point takes them all.  Otherwise (a
+        voxel map: hundreds of cubes near) each point takes its NEAREST centres (one query for the batch), which
+        bound its U (_least_of); only a point whose NEAREST-th centre lies within the radius of that U takes a ball
+        query of its own."""
+        half, half_max = self._grown_half(world)
         tree, reach_of_cube = world.centre_tree, np.sqrt(self.k) * half_max + 1e-9
         lo, hi = q.min(axis=0), q.max(axis=0)
-        near = tree.query_ball_point(0.5 * (lo + hi), self.reach + reach_of_cube + 0.5 * np.linalg.norm(hi - lo))
-        if len(near) * len(q) <= PAIRS_AT_ONCE:
-            return np.repeat(np.arange(len(q)), len(near)), np.tile(np.asarray(near, int), len(q))
-        _, nn = tree.query(q)
-        delta = world.centers[nn] - q
-        h = half[nn, None]
-        nearest = np.minimum(np.maximum(0.0, delta - h), delta + h)
-        upper = np.minimum(0.5 * np.einsum('kd,de,ke->k', nearest, self.M, nearest), self.b)
-        near = tree.query_ball_point(q, np.sqrt(2.0 * upper / self.lam) + reach_of_cube)
-        counts = np.fromiter(map(len, near), int, len(q))
-        return np.repeat(np.arange(len(q)), counts), np.fromiter(itertools.chain.from_iterable(near), int,
-                                                                  counts.sum())
+        near = np.asarray(tree.query_ball_point(0.5 * (lo + hi), self.reach + reach_of_cube
+                                                + 0.5 * np.linalg.norm(hi - lo)), int)
+        if len(near) * len(q) <= DENSE_PAIRS:
+            cubes = np.broadcast_to(near, (len(q), len(near)))
+            return self._least_of(q, world, half, cubes, np.ones(cubes.shape, bool))[0]
+        count = min(NEAREST, len(world))
+        dist, cubes = tree.query(q, k=count, distance_upper_bound=self.reach + reach_of_cube)
+        dist, cubes = dist.reshape(len(q), count), cubes.reshape(len(q), count)
+        found = np.isfinite(dist)                  # the others are beyond reach: m >= b
+        D, U = self._least_of(q, world, half, np.where(found, cubes, 0), found)
+        radius = np.sqrt(2.0 * U / self.lam) + reach_of_cube
+        more = found[:, -1] & (dist[:, -1] < radius)
+        if more.any():
+            balls = tree.query_ball_point(q[more], radius[more])
+            width = max(map(len, balls))
+            cubes, found = np.zeros((len(balls), width), int), np.zeros((len(balls), width), bool)
+            for i, ball in enumerate(balls):
+                cubes[i, :len(ball)], found[i, :len(ball)] = ball, True
+            D[more] = self._least_of(q[more], world, half, cubes, found)[0]
+        return D
+
+    def _least_of(self, q, world, half, cubes, found):
+        """(min(b, least m over the cubes[i][found[i]] of each point q[i]) (K,), U (K,)).  For each pair the
+        point z of the grown cube nearest q bounds m: 0.5 lam |z|^2 <= m <= 0.5 z'Mz; U, the least upper bound
+        (capped at b), rules out the pairs whose lower bound exceeds it, and the others take the exact m."""
+        delta = world.centers[cubes] - q[:, None]                                # (K, J, k)
+        h = half[cubes]
+        z = np.minimum(np.maximum(0.0, delta - h[..., None]), delta + h[..., None])
+        upper = np.where(found, 0.5 * ((z @ self.M) * z).sum(axis=2), np.inf)
+        U = np.minimum(upper.min(axis=1, initial=np.inf), self.b)
+        need = found & (0.5 * self.lam * (z * z).sum(axis=2) <= U[:, None])
+        m = np.full(need.shape, np.inf)
+        m[need] = self.margin(delta[need], h[need])
+        return np.minimum(m.min(axis=1, initial=np.inf), self.b), U
 
     def _pieces(self, lo, hi):
         """(chunk key, slice in chunk, slice in box) for the chunks covering lattice box lo..hi."""

@@ -86,13 +86,16 @@ def test_cache_equals_uncached_computation(uav, random_world):
     assert cache.points_computed == before     # served from the cache
 
 
-@pytest.mark.parametrize('pairs_at_once', [0, 10 ** 9], ids=['each point its ball', 'one ball for the batch'])
+@pytest.mark.parametrize('dense_pairs, nearest', [(10 ** 9, 8), (0, 8), (0, 1), (0, 10 ** 4)],
+                         ids=['every cube near the batch', 'the nearest 8, then balls', 'the nearest, then balls',
+                              'every cube as the nearest'])
 @pytest.mark.parametrize('coupled', [True, False])
-def test_pruned_compute_equals_the_min_over_every_cube_of_a_voxel_map(coupled, pairs_at_once, monkeypatch):
+def test_pruned_compute_equals_the_min_over_every_cube_of_a_voxel_map(coupled, dense_pairs, nearest, monkeypatch):
     """compute() skips cubes whose lower bound 0.5 lam |gap|^2 exceeds another cube's upper bound, or b; on a
     dense voxel shell (where that prunes most) it must equal the plain min over all cubes, eq. (11), whichever
     way it finds the cubes near the points."""
-    monkeypatch.setattr(dcache_module, 'PAIRS_AT_ONCE', pairs_at_once)
+    monkeypatch.setattr(dcache_module, 'DENSE_PAIRS', dense_pairs)
+    monkeypatch.setattr(dcache_module, 'NEAREST', nearest)
     M = np.array([[2.0, 0.9, 0.3], [0.9, 1.5, -0.4], [0.3, -0.4, 1.0]]) if coupled else np.diag([2.0, 1.5, 1.0])
     rng = np.random.default_rng(3)
     axes = np.arange(-1.0, 1.01, 0.25)
@@ -107,15 +110,15 @@ def test_pruned_compute_equals_the_min_over_every_cube_of_a_voxel_map(coupled, p
 
 
 def test_a_slab_of_the_lattice_box_takes_one_ball_and_equals_the_min_over_every_cube(random_world):
-    """A miss of the control loop: a 13 x 13 slab among 2 m cubes, within PAIRS_AT_ONCE, against brute force."""
+    """A miss of the control loop: a 13 x 13 slab among 2 m cubes, within DENSE_PAIRS, against brute force."""
     M = np.diag([1.1, 1.1, 1.2])
     world = random_world(7, n=300, extent=15, size=2.0)
     cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
     tree, asked = world.centre_tree, []
 
     class Counting:
-        def query(self, x):
-            return tree.query(x)
+        def query(self, x, **kwargs):
+            return tree.query(x, **kwargs)
 
         def query_ball_point(self, x, r):
             asked.append(np.shape(x))
