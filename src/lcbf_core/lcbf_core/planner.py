@@ -348,6 +348,7 @@ class NominalPlanner:
     HOLD_SWEEP = 5.0               # s: a waiting robot holds out of where the cubes go in this time
     HOLD_REACH = 3.0               # m: and at most this far from where it would wait
     EVADE_TIME = 2.5               # s: a robot that would meet a cube within this holds out of its way instead
+    EVADE_WEIGHT = 10.0            # its LQR's position weight (Q = I elsewhere): I's took a two-rotor 0.2 m in 2 s
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
                  goal_tolerance=0.5, approach_radius=2.0, seed=0, nominal='path_following', carrot_level=5.0,
@@ -364,6 +365,9 @@ class NominalPlanner:
         self.rng = np.random.default_rng(seed)
         self.P = clf.lqr(model)                             # the hold and the carrot law: LQR with Q = I, R = I
         self.K = clf.lqr_gain(model, self.P)
+        Q = np.eye(model.n)
+        Q[list(model.position_index), list(model.position_index)] = self.EVADE_WEIGHT
+        self.K_evade = clf.lqr_gain(model, clf.lqr(model, Q))       # the evasion's: faster out of a cube's way
         self.goal = None
         self.moving, self._paths, self._movers = None, None, None
         self._hold_target, self._hold_due, self._hold_trapped = None, False, False
@@ -526,7 +530,7 @@ class NominalPlanner:
             if not self._hold_trapped:                # a way out of theirs, or none needed: hold there
                 if t is not None:
                     self._best_t = t              # no progress expected meanwhile: the stall timer waits
-                return NominalCommand(self.hold(x, target), 'evading', False)
+                return NominalCommand(clf.lqr_law(self.model, self.K_evade, x, target), 'evading', False)
         replanned = False
         where = None if self.route is None else self.path.project(p)       # (arc length, distance), once a call
         if where is None or self._off_route(p, where[1]) > self.replan_distance or self._stalled(where[0], t) \

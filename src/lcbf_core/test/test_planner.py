@@ -6,7 +6,7 @@ from collections import deque
 import numpy as np
 import pytest
 
-from lcbf_core import CubeWorld, models
+from lcbf_core import CubeWorld, clf, models
 from lcbf_core.moving import MovingCubes
 from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, arrival, astar, way_out, with_blocked
 
@@ -354,6 +354,22 @@ def test_a_robot_waiting_where_a_cube_will_come_holds_out_of_its_way():
     assert planner.command(x, 0.3).status == 'at_goal' and planner._hold_target is not None
 
 
+def test_the_evasion_moves_a_two_rotor_out_of_a_cubes_column_faster_than_the_hold():
+    """make moving, planar 1 m/s, seed 22: the hold's LQR (Q = I) took the robot 0.2 m aside in the 2 s before a
+    falling cube hit it, its hold target 1 m aside.  From hover, the evasion's gain goes nearly twice as far
+    in 2 s (0.65 against 0.34 m); with it that run missed the cube."""
+    from lcbf_core.sim import rk4_step
+    planar = models.get('planar_two_rotor')
+    planner = NominalPlanner(planar, CubeWorld(np.zeros((0, 2)), np.zeros(0), bounds=([0, 0], [20, 10])))
+    moved = {}
+    for name, K in (('hold', planner.K), ('evade', planner.K_evade)):
+        x = planar.equilibrium([10.0, 5.0])
+        for _ in range(2000):
+            x = rk4_step(planar, x, clf.lqr_law(planar, K, x, [9.0, 5.0]), 1e-3)
+        moved[name] = 10.0 - x[0]
+    assert moved['evade'] > max(0.6, 1.8 * moved['hold']), moved
+
+
 def test_a_robot_flying_at_a_moving_cube_evades_it_and_not_a_still_one():
     planar = models.get('planar_two_rotor')
     world = CubeWorld(np.zeros((0, 2)), np.zeros(0), bounds=([0, 0], [20, 10]))
@@ -371,4 +387,4 @@ def test_a_robot_flying_at_a_moving_cube_evades_it_and_not_a_still_one():
         if evades:
             target = planner._hold_target
             assert abs(target[1] - 5.0) >= 1.0 and abs(target[0] - 5.0) <= 1.5          # aside, not ahead
-            np.testing.assert_allclose(cmd.u, planner.hold(x, target))
+            np.testing.assert_allclose(cmd.u, clf.lqr_law(planar, planner.K_evade, x, target))
