@@ -10,6 +10,7 @@ the new D of the points already known there (off the control path, on a map work
 swaps those chunks in, which costs microseconds on the control path.
 """
 import itertools
+import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -25,6 +26,7 @@ CLEAR_ALL_ABOVE = 4096
 BATCH = 512             # points per compute() call in prepare(): (points x near cubes) arrays stay small
 DENSE_PAIRS = 32768     # (point, cube) pairs under which every point takes every cube near its batch
 NEAREST = 8             # else each point takes its NEAREST cubes, and its own ball only if one beyond can matter
+BUDGET_BATCH = 128      # points per compute() call of a lookup with a deadline: about 0.1 ms each
 
 
 @dataclass
@@ -144,9 +146,13 @@ class DCache:
             self._chunks.move_to_end(key)
         return chunk
 
-    def lookup(self, lo, hi):
+    def lookup(self, lo, hi, order=None, deadline=None):
         """D on the lattice box lo..hi (inclusive), computing the points not cached yet.  Read-only: the same box
-        asked again, with no map change between, gets the same array."""
+        asked again, with no map change between, gets the same array.
+
+        deadline (time.perf_counter() s): the points not cached are computed BUDGET_BATCH at a time in increasing
+        `order` (an array of the box's shape), the first batch whatever the time and no other begun after the
+        deadline; those left are nan, for a later lookup."""
         box = (tuple(lo), tuple(hi))
         if self._last is not None and self._last[0] == box:
             return self._last[1]
@@ -159,13 +165,24 @@ class DCache:
             for key, in_chunk, in_box in pieces:
                 D[in_box] = self._chunk(key)[in_chunk]
         missing = np.isnan(D)
+        complete = True
         if missing.any():
             idx = np.argwhere(missing)
-            D[missing] = self.compute((idx + lo) * self.dq)
+            if deadline is None:
+                D[missing] = self.compute((idx + lo) * self.dq)
+            else:
+                idx = idx[np.argsort(order[missing], kind='stable')]
+                for start in range(0, len(idx), BUDGET_BATCH):
+                    if start and time.perf_counter() > deadline:
+                        complete = False
+                        break
+                    part = idx[start:start + BUDGET_BATCH]
+                    D[tuple(part.T)] = self.compute((part + lo) * self.dq)
             for key, in_chunk, in_box in pieces:
                 self._chunk(key)[in_chunk] = D[in_box]
         D.flags.writeable = False
-        self._last = box, D
+        if complete:
+            self._last = box, D
         return D
 
     def at(self, index):

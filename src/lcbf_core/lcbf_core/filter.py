@@ -8,6 +8,7 @@ Beyond the paper (docs/safety.md): the condition also holds over the period u is
 (enforce_over_hold), and the state is estimated by estimator.StateEstimator (delay, noise).
 """
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,7 +43,8 @@ class FilterOutput:
     'fallback_infeasible', 'fallback_outside', 'invalid_input';
     n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 (the static cubes' D) at the last switch;
     switched: whether this step re-selected q; constraint_residual: Lf h + Lg h u + gamma h
-    (>= 0 when the CBF condition holds; nan when no input meets it).
+    (>= 0 when the CBF condition holds; nan when no input meets it); deferred: lattice points with
+    V(x - Tq) < b whose D the step_budget left for later steps at the last switch (they were not candidates).
     """
 
     u: np.ndarray
@@ -52,6 +54,7 @@ class FilterOutput:
     n_candidates: int
     switched: bool
     constraint_residual: float
+    deferred: int = 0
 
 
 class LyapunovCBFFilter:
@@ -66,12 +69,15 @@ class LyapunovCBFFilter:
     period dt; compensate_delay, measurement_weight: the StateEstimator's; noise_margin kappa: the
     condition is enforced on h_j - kappa sigma_h, sigma_h the std. dev. of h_j's error from the state
     estimate's (docs/safety.md).  moving_horizon: moving cubes (set_moving) are inflated by how far
-    they go in this time (docs/moving.md).
+    they go in this time (docs/moving.md).  step_budget (ms, 0: none): a switch spends about this long at most
+    computing D(q) of points not cached (the lowest V(x - Tq) first); the others wait for later steps, and
+    meanwhile cannot be chosen, while the active q_j, whose h_j stays a valid CBF, is kept (README, Speed).
     """
 
     def __init__(self, model, P, world, b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3,
                  switch_period=0.01, dt_min=1e-3, qp_solver='closed_form', R=None, enforce_over_hold=True,
-                 compensate_delay=True, measurement_weight=1.0, noise_margin=0.0, moving_horizon=0.6):
+                 compensate_delay=True, measurement_weight=1.0, noise_margin=0.0, moving_horizon=0.6,
+                 step_budget=0.0):
         self.model = model
         self.b = positive('b', b)
         self.dq = positive('dq', dq)
@@ -89,6 +95,7 @@ class LyapunovCBFFilter:
             raise ValueError(f'enforce_over_hold needs gamma * switch_period < 1, got {gamma} * {switch_period}')
         self.enforce_over_hold = bool(enforce_over_hold)
         self.noise_margin = non_negative('noise_margin', noise_margin)
+        self.step_budget = non_negative('step_budget', step_budget) * 1e-3          # s
         self.estimator = StateEstimator(model, compensate_delay, measurement_weight, track_error=noise_margin > 0)
         P = np.asarray(P, dtype=float)
         if P.shape != (model.n, model.n):
@@ -110,7 +117,7 @@ class LyapunovCBFFilter:
         self._prepare_qp = make_solver(qp_solver, model.m)
         self.active = None          # lattice index (k,) of q_j
         self.last_switch = None
-        self.n_candidates = 0
+        self.n_candidates = self.deferred = 0
 
     @property
     def world(self):
@@ -271,12 +278,14 @@ class LyapunovCBFFilter:
         """
         box = self.lattice.box(x)
         if box is None:
-            self.n_candidates = 0
+            self.n_candidates = self.deferred = 0
             return False
         inside = box.values < self.b
         # D for the whole box, not just the ellipsoid: fewer, larger batches as the box moves.
-        D = self.cache.lookup(box.lo, box.hi)
-        candidates = inside & (D > 0)
+        deadline = time.perf_counter() + self.step_budget if self.step_budget else None
+        D = self.cache.lookup(box.lo, box.hi, box.values, deadline)
+        self.deferred = int(np.count_nonzero(inside & np.isnan(D))) if deadline else 0
+        candidates = inside & (D > 0)                 # not the deferred (nan) points
         self.n_candidates = int(np.count_nonzero(candidates))
         if self.n_candidates == 0:
             return False
@@ -310,4 +319,4 @@ class LyapunovCBFFilter:
     def _output(self, u, h, status, switched, residual):
         q = self.active * self.dq if self.active is not None else np.full(self.model.k, np.nan)
         return FilterOutput(u=u, h=float(h), q=q, status=status, n_candidates=self.n_candidates,
-                            switched=switched, constraint_residual=residual)
+                            switched=switched, constraint_residual=residual, deferred=self.deferred)

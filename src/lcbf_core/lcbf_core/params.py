@@ -109,6 +109,9 @@ SECTIONS = {
         Param('switch_period', 0.01, 'CBF switching and output period dt (s), Table I', 1e-4, 1.0,
               read_only=True),
         Param('dt_min', 1e-3, 'lower bound of the switch period (s)', 1e-5, 1.0, read_only=True),
+        Param('step_budget', 3.0, 'time a switch may spend computing D(q) of points not cached (ms); the rest '
+              'waits for later steps, the active CBF kept meanwhile (README, Speed); 0: no limit', 0.0, 1e3,
+              read_only=True),
         Param('qp_solver', 'closed_form', 'QP backend: closed_form or proxsuite',
               choices=('closed_form', 'proxsuite'), read_only=True),
         Param('lqr_q_diag', [], 'diagonal of the LQR state weight Q; empty: identity', 1e-9, 1e9,

@@ -29,7 +29,8 @@ class ScenarioResult:
     active CBF's h at the true state, least over the step's integration steps), filter status, active q,
     step time (ms), the moving cubes' centres (empty without); h_true None where no true state was at hand
     (the node demo), and then the summary leaves h_true_min out.  unavoidable: for a collision, the proof that
-    no input could have avoided it (reach.prove_unavoidable), {'from_s': t0, 'at_s': t*}, or None."""
+    no input could have avoided it (reach.prove_unavoidable), {'from_s': t0, 'at_s': t*}, or None.
+    deferred_steps: steps whose switch left points for later (the filter's step_budget)."""
 
     t: np.ndarray
     x: np.ndarray
@@ -49,6 +50,7 @@ class ScenarioResult:
     seed: int
     moving: np.ndarray = None
     unavoidable: dict = None
+    deferred_steps: int = 0
 
     def summary(self):
         statuses = np.array(self.status)
@@ -65,6 +67,7 @@ class ScenarioResult:
                                for name, pct in (('p50', 50), ('p99', 99), ('max', 100))},
             'fallback_steps': int(np.sum((statuses != 'ok') & (statuses != 'hold_limited'))),
             'hold_limited_steps': int(np.sum(statuses == 'hold_limited')),
+            'deferred_steps': int(self.deferred_steps),
             'steps': len(self.t),
             'method': self.method,
             'seed': int(self.seed),
@@ -114,7 +117,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     news = np.zeros(len(cubes) if cubes is not None else 0, int)   # per cube: the update of its last new velocity
     unavoidable = None
     active_h = getattr(safety, 'active_h', lambda x, t: np.nan)          # baselines have no active CBF
-    min_clearance, collided, reached, t_goal, left = np.inf, False, False, np.nan, False
+    min_clearance, collided, reached, t_goal, left, deferred = np.inf, False, False, np.nan, False, 0
     search = 2.0 + robot_radius
     n_steps = int(round(duration / control_period))
     for i in range(n_steps):
@@ -141,6 +144,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         t0 = time.perf_counter()
         out = safety.step(t, measured, u_nom, stamp=t - delay_steps * control_period)
         rows['ms'].append((time.perf_counter() - t0) * 1e3)
+        deferred += getattr(out, 'deferred', 0) > 0
         for key, value in (('t', t), ('x', x.copy()), ('u', out.u), ('u_nom', u_nom), ('h', out.h),
                            ('status', out.status), ('q', out.q)):
             rows[key].append(value)
@@ -181,4 +185,5 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         h=np.array(rows['h'], float), h_true=np.array(rows['h_true'], float), status=rows['status'],
         q=np.array(rows['q']), step_ms=np.array(rows['ms']),
         reached_goal=reached, collided=collided, min_clearance_m=min_clearance, time_to_goal_s=t_goal,
-        left_map=left, method=method, seed=seed, moving=np.array(rows['moving']), unavoidable=unavoidable)
+        left_map=left, method=method, seed=seed, moving=np.array(rows['moving']), unavoidable=unavoidable,
+        deferred_steps=deferred)

@@ -175,6 +175,24 @@ def test_an_update_prepared_while_the_cache_is_used_adopts_correctly(uav, random
                                atol=1e-12)
 
 
+def test_a_lookup_past_its_deadline_computes_one_batch_lowest_order_first(random_world):
+    """With a deadline already past: the BUDGET_BATCH points of least `order` get their D, the others stay nan
+    (and the box is not kept as complete); a lookup without one then fills the rest, equal to compute()."""
+    M = np.diag([1.1, 1.1, 1.2])
+    world = random_world(7, n=300, extent=15, size=2.0)
+    cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
+    lo, hi = np.array([-6, -6, -6]), np.array([6, 6, 6])
+    order = np.random.default_rng(4).uniform(size=(13, 13, 13))
+    D = cache.lookup(lo, hi, order, deadline=0.0)
+    done = ~np.isnan(D)
+    assert done.sum() == dcache_module.BUDGET_BATCH
+    assert order[done].max() < order[~done].min()                   # the least order first
+    full = cache.lookup(lo, hi)
+    np.testing.assert_array_equal(full[done], D[done])
+    idx = np.argwhere(np.ones(order.shape, bool))
+    np.testing.assert_allclose(full.reshape(-1), cache.compute((idx + lo) * 0.2), atol=1e-12)
+
+
 def test_spatial_index_matches_brute_force(random_world):
     world = random_world(5, n=500, extent=50, size=2.0)
     rng = np.random.default_rng(6)

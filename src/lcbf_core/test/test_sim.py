@@ -9,6 +9,8 @@ import yaml
 from scipy.integrate import solve_ivp
 
 from lcbf_core import CubeWorld, cli, models
+from lcbf_core.maps import load_map
+from lcbf_core.params import load_config
 from lcbf_core.planner import NominalPlanner
 from lcbf_core.sim import rk4_step, run_scenario
 
@@ -95,6 +97,22 @@ def test_short_closed_loop_reaches_goal_without_collision(tmp_path, config, k, s
         assert (out / name).stat().st_size > 0
     rows = (out / 'trajectory.csv').read_text().splitlines()
     assert len(rows) == summary['steps'] + 1
+
+
+def test_a_tiny_step_budget_defers_points_and_still_flies_safely_to_the_goal(tmp_path, monkeypatch):
+    """step_budget 1 us and batches of 16 points: every switch computes one batch of D(q) (the lowest V first)
+    and defers the rest, on the flight too; the active CBF is kept meanwhile, so the flight stays out of the
+    cubes with h_j >= 0 at the true state (noise-free) and reaches the goal."""
+    from lcbf_core import dcache
+    monkeypatch.setattr(dcache, 'BUDGET_BATCH', 16)
+    cfg = load_config(pathlib.Path(__file__).resolve().parents[3] / 'config' / 'uav3d_sim.yaml')
+    cfg['safety_filter']['step_budget'] = 1e-3
+    world = load_map(str(small_map(tmp_path, 3)))
+    _, result = cli.simulate(cfg, world, np.array([1.5, 1.5, 1.5]), np.array([8.5, 8.5, 8.5]), 3, duration=80.0)
+    summary = result.summary()
+    print(summary)
+    assert summary['deferred_steps'] >= 30
+    assert summary['reached_goal'] and not summary['collided'] and summary['h_true_min'] >= 0
 
 
 @pytest.mark.parametrize('argv, message', [

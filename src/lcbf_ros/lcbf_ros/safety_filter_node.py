@@ -38,7 +38,7 @@ from .spin import spin_node
 
 MAX_PREDICTION = 0.5      # (s) the oldest odom stamp the delay compensation predicts from
 MOVING_STALE = 1.0        # (s) moving cubes older than this are flown on with a warning (map/moving is at 10 Hz)
-STATE_FIELDS = ['h', 'q_x', 'q_y', 'q_z', 'status_code', 'solve_time_ms', 'du_norm', 'n_candidates']
+STATE_FIELDS = ['h', 'q_x', 'q_y', 'q_z', 'status_code', 'solve_time_ms', 'du_norm', 'n_candidates', 'deferred']
 STATUS_CODES = {'ok': 0, 'fallback_infeasible': 1, 'fallback_outside': 2, 'invalid_input': 3,
                 'stale_state': 4, 'no_map': 5, 'hold_limited': 6, 'moving_infeasible': 7}
 LEVELS = {'ok': diagnostics.OK, 'hold_limited': diagnostics.OK, 'moving_infeasible': diagnostics.WARN,
@@ -183,7 +183,8 @@ class SafetyFilterNode(Node):
         state.header.stamp = self.now_stamp
         state.name = STATE_FIELDS
         state.position = [float('nan') if out is None else out.h, *map(float, q), float(STATUS_CODES[status]),
-                          solve_ms, du, float(0 if out is None else out.n_candidates)]
+                          solve_ms, du, float(0 if out is None else out.n_candidates),
+                          float(0 if out is None else out.deferred)]
         self.state_pub.publish(state)
         h = state.position[0]
         self.diag.report(level, message, lambda: {'status': status, 'h': h, 'state_age_s': state_age_s,
