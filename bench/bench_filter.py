@@ -14,7 +14,10 @@ The four filters step in turn along the same states, so noise hits them alike.
 Then cold steps: each a jump to an unseen free place (a reset first), as after a reset, a teleport of the
 estimate or a map change that clears the D(q) cache: every point of the switch's lattice box is computed.
 In the small world, in the 100x world and in a voxel map (the cubes near the corridor as 0.25 m surface
-voxels, as a sensor builds them), against the flight p50 of the same run.
+voxels, as a sensor builds them), against the flight p50 of the same run: in full (no step_budget: the
+speed of D(q)) and as shipped (the default step_budget).  Then the flight with a map change every second
+(prepared off the clock, as the map worker does).  The worst step (max) of each series as shipped must fit
+in half the 10 ms period.
 All figures come from the same run; the targets are ratios and absolute bounds.
 """
 import argparse
@@ -28,10 +31,13 @@ import numpy as np
 from lcbf_core import CubeWorld, LyapunovCBFFilter, clf, models
 from lcbf_core.maps import random_cubes
 from lcbf_core.moving import MovingCubes
+from lcbf_core.params import SECTIONS
 from lcbf_core.reference import ReferenceFilter
 from lcbf_core.sim import rk4_step
 
 TABLE_I_B = dict(b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3, switch_period=0.01)
+SHIPPED = {**TABLE_I_B, 'step_budget': next(p.default for p in SECTIONS['safety_filter'] if p.name == 'step_budget')}
+WORST = 5.0              # ms: the worst step's target, half the period
 START, GOAL = np.array([2.0, 2.0, 2.0]), np.array([28.0, 27.0, 26.0])
 
 
@@ -115,6 +121,28 @@ def time_cold(filt, solid, model, steps, seed=0, offset=np.zeros(3)):
     return np.array(times) * 1e3
 
 
+def time_map_changes(filt, world, xs, us, model, every=100):
+    """Step times (ms) along the flight with the map changed every `every` steps (1 s at 10 ms): a 1 m cube
+    appears 2.5 m to the side of the robot, or goes again.  Each change is prepared off the clock, as the
+    node's map worker does, and adopted in the timed step."""
+    times, pos = [], list(model.position_index)
+    for i, (x, u) in enumerate(zip(xs, us)):
+        update = None
+        if i and i % every == 0:
+            new = world
+            if filt.world is world:
+                side = np.cross(GOAL - START, [0.0, 0.0, 1.0])
+                new = CubeWorld(np.vstack([world.centers, x[pos] + 2.5 * side / np.linalg.norm(side)]),
+                                np.append(world.sizes, 1.0), bounds=world.bounds, walls=world.walls)
+            update = filt.prepare_world(new, x=x)
+        t0 = time.perf_counter()
+        if update is not None:
+            filt.adopt_world(update)
+        filt.step(i * 0.01, x, u)
+        times.append(time.perf_counter() - t0)
+    return np.array(times) * 1e3
+
+
 def time_reference(ref, xs, us, every):
     times = []
     for x, u in zip(xs[::every], us[::every]):
@@ -152,11 +180,11 @@ def main():
     xs, us = record_trajectory(model, P, small, args.steps)
     clearance = small.distance(xs[:, list(model.position_index)]) - TABLE_I_B['robot_radius']
     gc.collect()
-    with_moving = LyapunovCBFFilter(model, P, walled, **TABLE_I_B)
+    with_moving = LyapunovCBFFilter(model, P, walled, **SHIPPED)
     with_moving.set_moving(crossing_cubes(xs, model))
     t_small, t_large, t_paper, t_moving = time_filters(
-        [(LyapunovCBFFilter(model, P, walled, **TABLE_I_B), np.zeros(3)),
-         (LyapunovCBFFilter(model, P, large, **TABLE_I_B), offset),
+        [(LyapunovCBFFilter(model, P, walled, **SHIPPED), np.zeros(3)),
+         (LyapunovCBFFilter(model, P, large, **SHIPPED), offset),
          (LyapunovCBFFilter(model, P, small, enforce_over_hold=False, **TABLE_I_B), np.zeros(3)),
          (with_moving, np.zeros(3))], xs, us)
     t_ref = time_reference(ReferenceFilter(model, P, small, **{k: TABLE_I_B[k] for k in
@@ -165,9 +193,14 @@ def main():
     p50_small = np.percentile(t_small, 50)
     voxels = CubeWorld(*surface_voxels(centers, sizes, xs[::50][:, list(model.position_index)], 8.0),
                        bounds=(np.zeros(3), np.full(3, 30.0)), walls=True)
+    worlds = (('small', walled, walled, np.zeros(3)), ('large', large, large, offset),
+              ('voxels', voxels, walled, np.zeros(3)))
+    # Cold steps computed in full (no budget: the speed of D(q) itself), then as shipped (step_budget).
     cold = {name: time_cold(LyapunovCBFFilter(model, P, world, **TABLE_I_B), solid, model, args.cold, offset=off)
-            for name, world, solid, off in (('small', walled, walled, np.zeros(3)), ('large', large, large, offset),
-                                            ('voxels', voxels, walled, np.zeros(3)))}
+            for name, world, solid, off in worlds}
+    cold_budget = {name: time_cold(LyapunovCBFFilter(model, P, world, **SHIPPED), solid, model, args.cold,
+                                   offset=off) for name, world, solid, off in worlds}
+    t_changes = time_map_changes(LyapunovCBFFilter(model, P, walled, **SHIPPED), walled, xs, us, model)
 
     print(f'trajectory: {len(xs)} steps of 10 ms, minimum clearance {clearance.min():.3f} m, '
           f'{np.mean(clearance < 1.0) * 100:.0f}% of steps within 1 m of a cube')
@@ -181,6 +214,11 @@ def main():
     print(row(f'cold, 30 m world, {len(small)} cubes', cold['small'], p50_small))
     print(row(f'cold, 300 m world, {len(large)} cubes', cold['large'], p50_small))
     print(row(f'cold, voxel map, {len(voxels)} voxels', cold['voxels'], p50_small))
+    budget = f"{SHIPPED['step_budget']:g} ms"
+    print(row(f'cold, 30 m world, budget {budget}', cold_budget['small'], p50_small))
+    print(row(f'cold, 300 m world, budget {budget}', cold_budget['large'], p50_small))
+    print(row(f'cold, voxel map, budget {budget}', cold_budget['voxels'], p50_small))
+    print(row('filter, 30 m world, a map change/s', t_changes, p50_small))
 
     speedup = np.percentile(t_ref, 50) / p50_small
     scale = np.percentile(t_large, 50) / p50_small
@@ -199,6 +237,11 @@ def main():
                     np.percentile(t, 99) <= 10 * p50_small)]
     cold_scale = np.percentile(cold['large'], 50) / np.percentile(cold['small'], 50)
     checks.append((f'cold steps: 300 m world p50 <= 1.3x the 30 m world (got {cold_scale:.2f}x)', cold_scale <= 1.3))
+    worst = {'flight': t_small, 'flight, 300 m world': t_large, '10 moving cubes': t_moving,
+             'a map change/s': t_changes, **{f'cold, {name}, budget': t for name, t in cold_budget.items()}}
+    for name, t in worst.items():
+        checks.append((f'worst step, {name}: max <= {WORST:g} ms, half the period (got {t.max():.2f} ms, '
+                       f'{t.max() / p50_small:.0f}x the flight p50)', t.max() <= WORST))
     for text, ok in checks:
         print(f'{"PASS" if ok else "FAIL"}  {text}')
     return 0 if all(ok for _, ok in checks) else 1

@@ -26,7 +26,7 @@ CLEAR_ALL_ABOVE = 4096
 BATCH = 512             # points per compute() call in prepare(): (points x near cubes) arrays stay small
 DENSE_PAIRS = 32768     # (point, cube) pairs under which every point takes every cube near its batch
 NEAREST = 8             # else each point takes its NEAREST cubes, and its own ball only if one beyond can matter
-BUDGET_BATCH = 128      # points per compute() call of a lookup with a deadline: about 0.1 ms each
+BUDGET_BATCH = 256      # the first batch of a lookup with a deadline: 0.2-3 ms (solid cubes to a dense voxel map)
 
 
 @dataclass
@@ -57,6 +57,13 @@ class DCache:
         self._last = None             # ((lo, hi), D) of the last lookup: the robot's box stays for ~10 steps
         self._grown = None            # (world, its grown half-edges, their max): one attribute, one store
         self.points_computed = 0
+        self._index(world)
+
+    @staticmethod
+    def _index(world):
+        """Build the world's k-d tree of centres now, not in the first step that needs it (30 ms at 100 000 cubes)."""
+        if len(world):
+            world.centre_tree
 
     def compute(self, q, world=None):
         """D (K,) at lattice positions q (K, k) from the world (default: the one in use), uncached: eq. (11)."""
@@ -91,13 +98,13 @@ class DCache:
         near = np.asarray(tree.query_ball_point(0.5 * (lo + hi), self.reach + reach_of_cube
                                                 + 0.5 * np.linalg.norm(hi - lo)), int)
         if len(near) * len(q) <= DENSE_PAIRS:
-            cubes = np.broadcast_to(near, (len(q), len(near)))
-            return self._least_of(q, world, half, cubes, np.ones(cubes.shape, bool))[0]
+            return self._least_of(q, world.centers[near][None], half[near][None], None)[0]
         count = min(NEAREST, len(world))
         dist, cubes = tree.query(q, k=count, distance_upper_bound=self.reach + reach_of_cube)
         dist, cubes = dist.reshape(len(q), count), cubes.reshape(len(q), count)
         found = np.isfinite(dist)                  # the others are beyond reach: m >= b
-        D, U = self._least_of(q, world, half, np.where(found, cubes, 0), found)
+        cubes = np.where(found, cubes, 0)
+        D, U = self._least_of(q, world.centers[cubes], half[cubes], found)
         radius = np.sqrt(2.0 * U / self.lam) + reach_of_cube
         more = found[:, -1] & (dist[:, -1] < radius)
         if more.any():
@@ -106,21 +113,32 @@ class DCache:
             cubes, found = np.zeros((len(balls), width), int), np.zeros((len(balls), width), bool)
             for i, ball in enumerate(balls):
                 cubes[i, :len(ball)], found[i, :len(ball)] = ball, True
-            D[more] = self._least_of(q[more], world, half, cubes, found)[0]
+            D[more] = self._least_of(q[more], world.centers[cubes], half[cubes], found)[0]
         return D
 
-    def _least_of(self, q, world, half, cubes, found):
-        """(min(b, least m over the cubes[i][found[i]] of each point q[i]) (K,), U (K,)).  For each pair the
-        point z of the grown cube nearest q bounds m: 0.5 lam |z|^2 <= m <= 0.5 z'Mz; U, the least upper bound
-        (capped at b), rules out the pairs whose lower bound exceeds it, and the others take the exact m."""
-        delta = world.centers[cubes] - q[:, None]                                # (K, J, k)
-        h = half[cubes]
-        z = np.minimum(np.maximum(0.0, delta - h[..., None]), delta + h[..., None])
+    def _least_of(self, q, centers, half, found):
+        """(min(b, least m over the cubes of each point) (K,), U (K,): an upper bound of it) for the points q
+        (K, k) and their cubes' centres (K or 1, J, k) and grown half-edges (K or 1, J); found (K, J): which of
+        them count (None: all).  For a diagonal M, m is the closed form (16), exact then: every pair takes it.
+        Otherwise the point z of each grown cube nearest q bounds m: 0.5 lam |z|^2 <= m <= 0.5 z'Mz; U, the least
+        upper bound (capped at b), rules out the pairs whose lower bound exceeds it, and the others take the
+        exact m (BoxMargin)."""
+        delta = centers - q[:, None]                                             # (K, J, k)
+        if self.margin.is_diagonal:
+            p = np.maximum(np.abs(delta) - half[..., None], 0.0)                  # eq. (13)
+            m = 0.5 * (p * p) @ self.margin.scale
+            if found is not None:
+                m = np.where(found, m, np.inf)
+            D = np.minimum(m.min(axis=1, initial=np.inf), self.b)
+            return D, D
+        half = np.broadcast_to(half, delta.shape[:2])
+        found = np.ones(delta.shape[:2], bool) if found is None else found
+        z = np.minimum(np.maximum(0.0, delta - half[..., None]), delta + half[..., None])
         upper = np.where(found, 0.5 * ((z @ self.M) * z).sum(axis=2), np.inf)
         U = np.minimum(upper.min(axis=1, initial=np.inf), self.b)
         need = found & (0.5 * self.lam * (z * z).sum(axis=2) <= U[:, None])
         m = np.full(need.shape, np.inf)
-        m[need] = self.margin(delta[need], h[need])
+        m[need] = self.margin(np.broadcast_to(delta, need.shape + delta.shape[2:])[need], half[need])
         return np.minimum(m.min(axis=1, initial=np.inf), self.b), U
 
     def _pieces(self, lo, hi):
@@ -150,9 +168,9 @@ class DCache:
         """D on the lattice box lo..hi (inclusive), computing the points not cached yet.  Read-only: the same box
         asked again, with no map change between, gets the same array.
 
-        deadline (time.perf_counter() s): the points not cached are computed BUDGET_BATCH at a time in increasing
-        `order` (an array of the box's shape), the first batch whatever the time and no other begun after the
-        deadline; those left are nan, for a later lookup."""
+        deadline (time.perf_counter() s): the points not cached are computed in increasing `order` (an array of
+        the box's shape), BUDGET_BATCH first whatever the time, then batches sized to what the time left holds at
+        the last one's cost per point, none begun after the deadline; those left are nan, for a later lookup."""
         box = (tuple(lo), tuple(hi))
         if self._last is not None and self._last[0] == box:
             return self._last[1]
@@ -171,13 +189,18 @@ class DCache:
             if deadline is None:
                 D[missing] = self.compute((idx + lo) * self.dq)
             else:
-                idx = idx[np.argsort(order[missing], kind='stable')]
-                for start in range(0, len(idx), BUDGET_BATCH):
-                    if start and time.perf_counter() > deadline:
+                idx, start, size = idx[np.argsort(order[missing], kind='stable')], 0, BUDGET_BATCH
+                while start < len(idx):
+                    began = time.perf_counter()
+                    part = idx[start:start + size]
+                    D[tuple(part.T)] = self.compute((part + lo) * self.dq)
+                    start += len(part)
+                    now = time.perf_counter()
+                    if now >= deadline and start < len(idx):
                         complete = False
                         break
-                    part = idx[start:start + BUDGET_BATCH]
-                    D[tuple(part.T)] = self.compute((part + lo) * self.dq)
+                    # The next batch: what the time left holds at this batch's cost per point, with a margin.
+                    size = max(1, int(0.8 * (deadline - now) * len(part) / max(now - began, 1e-9)))
             for key, in_chunk, in_box in pieces:
                 self._chunk(key)[in_chunk] = D[in_box]
         D.flags.writeable = False
@@ -217,6 +240,7 @@ class DCache:
         loop goes on with the world in use.  changed: changed_cubes(self.world, world), if known;
         pause(): called between chunks, to let the control loop have the interpreter."""
         base = self.world
+        self._index(world)
         changed = changed_cubes(base, world) if changed is None else changed
         walls_moved = (base.walls or world.walls) and (base.walls != world.walls or any(
             not np.array_equal(a, b) for a, b in zip(base.bounds, world.bounds)))
