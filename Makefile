@@ -27,7 +27,7 @@ test: build
 	$(PY) -m pytest; rc=$$?; if [ $$rc -eq 5 ]; then echo "pytest collected no tests"; exit 1; fi; exit $$rc
 
 bench: build
-	rc=0; for b in filter planner nodes sensing; do $(PY) bench/bench_$$b.py || rc=1; done; exit $$rc
+	rc=0; for b in filter planner nodes sensing khz; do $(PY) bench/bench_$$b.py || rc=1; done; exit $$rc
 
 soak: build
 	LCBF_SOAK_SECONDS=1800 $(PY) -m pytest test/test_soak.py -s -p no:cacheprovider --timeout 2400
