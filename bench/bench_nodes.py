@@ -8,6 +8,7 @@ in the same run).  A probe measures, for 20 s:
     its /diagnostics; only reports whose 10 s window lies wholly after the warm-up count), in the
     suite and again with safety_filter and map_server alone (the idle machine of the target);
   - the CPU of safety_filter and of the relay, from /proc/<pid>/stat, in % of one core;
+  - the interval between /cmd/safe receipts at the probe (p50, p99, max; the relay's beside it);
   - at the end, the time from SIGINT to the exit of the last of the four nodes.
 Targets: latency p99 <= 5 ms, jitter p99 <= 1 ms on the idle machine, safety_filter CPU <= 30%, exits
 within 0.5 s.
@@ -47,6 +48,7 @@ class Probe:
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
         self.lat = {'/cmd/safe': [], '/bench/relay': []}
+        self.received = {topic: [] for topic in self.lat}             # receipt times (s), for the intervals
         self.jitter = []
         for topic in self.lat:
             self.node.create_subscription(Vector3Stamped, topic, self.on_cmd(topic), STREAM)
@@ -57,6 +59,7 @@ class Probe:
         def cb(msg):
             now = self.node.get_clock().now().nanoseconds
             self.lat[topic].append((now - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) * 1e-6)
+            self.received[topic].append(now * 1e-9)
         return cb
 
     def on_diag(self, msg):
@@ -73,7 +76,7 @@ class Probe:
             self.executor.spin_once(timeout_sec=0.02)
 
     def clear(self):
-        for v in self.lat.values():
+        for v in (*self.lat.values(), *self.received.values()):
             v.clear()
         self.jitter.clear()
         self.cleared_at = time.monotonic()
@@ -120,6 +123,7 @@ def main():
         elapsed = time.monotonic() - t1
         cpu = {name: 100 * (cpu_seconds(procs[name].pid) - c) / elapsed for name, c in cpu0.items()}
         lat, jitter = probe.lat, probe.jitter_after_warmup()
+        gaps = {topic: np.diff(t) * 1e3 for topic, t in probe.received.items()}
     finally:
         probe.close()
         stop_nodes({'relay': procs.pop('relay')})
@@ -135,6 +139,10 @@ def main():
     print(f'| /odom -> /cmd/safe latency (ms)          | {np.percentile(f, 50):6.2f} | {np.percentile(f, 99):6.2f} | '
           f'{np.percentile(r, 50):12.2f} | {np.percentile(r, 99):12.2f} | '
           f'{np.percentile(f, 50) / np.percentile(r, 50):9.2f} |')
+    g, gr = gaps['/cmd/safe'], gaps['/bench/relay']
+    print(f'| /cmd/safe interval at the probe (ms)     | {np.percentile(g, 50):6.2f} | {np.percentile(g, 99):6.2f} | '
+          f'{np.percentile(gr, 50):12.2f} | {np.percentile(gr, 99):12.2f} | '
+          f'{np.percentile(g, 50) / np.percentile(gr, 50):9.2f} |')
     print(f'| timer jitter, filter alone (ms)          |      - | {np.median(idle_jitter):6.3f} | '
           f'{"-":>12} | {"-":>12} | {"-":>9} |')
     print(f'| timer jitter, in the full suite (ms)     |      - | {np.median(jitter):6.3f} | '
@@ -143,6 +151,7 @@ def main():
           f'{cpu["relay"]:12.1f} | {"-":>12} | {cpu["safety_filter"] / max(cpu["relay"], 0.1):9.2f} |')
     print('(baseline: bench/relay_node.py, the cheapest /odom -> stamped command node, in the same run; '
           'jitter: the median of the node\'s rolling p99)')
+    print(f'largest /cmd/safe interval: {g.max():.1f} ms (the relay\'s: {gr.max():.1f} ms)')
     print(f'SIGINT to the exit of the last of the four nodes: {exit_s:.2f} s, exit codes {codes}')
     checks = [(f'latency p99 <= 5 ms (got {np.percentile(f, 99):.2f})', np.percentile(f, 99) <= 5.0),
               (f'timer jitter p99 <= 1 ms, filter alone (got {np.median(idle_jitter):.3f})',

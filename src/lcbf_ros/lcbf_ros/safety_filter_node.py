@@ -4,8 +4,9 @@ Commands are the model's inputs on cmd/nominal -> cmd/safe (Vector3Stamped), or 
 velocity set-points on cmd_vel_nominal -> cmd_vel (TwistStamped or Twist; lcbf_ros.commands).
 A command goes out as soon as a fresh odom arrives (at most one per half
 switch period), so the state-to-command latency is one filter step; a timer
-at switch_period sends one whenever a period passes without, so the command
-keeps its rate when odom slows or stops.  Every command carries the stamp of
+at switch_period sends one only when a whole period passed with no odom at all,
+so the command keeps its rate when odom slows or stops, and never comes from
+an older state than the newest received.  Every command carries the stamp of
 the state it was computed from.  Ages are measured on the node's clock (use_sim_time works).
 
 - no map yet: hover (the equilibrium input), diagnostic WARN;
@@ -58,7 +59,6 @@ class SafetyFilterNode(Node):
         self.yaw = 0.0
         self.nominal = self.u_nom_time = None
         self.last_publish = -np.inf
-        self.published_since_tick = False
         self.ticks = 0
         self.tick_times = collections.deque(maxlen=1001)     # for the timer's period jitter
         stamped = self.params['enable_stamped_cmd_vel']
@@ -121,12 +121,13 @@ class SafetyFilterNode(Node):
         self.nominal, self.u_nom_time = command, self.now()
 
     def on_timer(self):
-        """A command for every period in which no odom brought one: the rate holds when odom stops."""
+        """A command for every period in which no odom came: the rate holds when odom slows or stops.  It waits
+        on odom's arrival, not on the last command: a tick just before each odom, sending from the state of the
+        period before and leaving the fresh one under the half-period limit, locked in phase with odom."""
         self.ticks += 1
         self.tick_times.append(time.monotonic())
-        if not self.published_since_tick:
+        if self.x_time is None or self.now() - self.x_time >= self.period:
             self.publish()
-        self.published_since_tick = False
 
     def publish(self):
         ready = self.maps.take()
@@ -134,7 +135,7 @@ class SafetyFilterNode(Node):
             self.use_map(*ready)
         clock = self.get_clock().now()
         now, self.now_stamp = clock.nanoseconds * 1e-9, clock.to_msg()
-        self.last_publish, self.published_since_tick = now, True
+        self.last_publish = now
         stamp = self.now_stamp
         if self.filter is None:
             return self.send(self.model.u_eq, stamp, 'no_map', diagnostics.WARN, 'no map yet: hover')
