@@ -57,15 +57,16 @@ def share_directory(package, env=None):
     return os.path.join(package_prefix(package, env), 'share', package)
 
 
-def start_nodes(nodes, config, log_dir, env, ros_args=(), extra_args=None, cwd=None):
+def start_nodes(nodes, config, log_dir, env, ros_args=(), extra_args=None, cwd=None, prefix=()):
     """{name: Popen} of each (package, executable) node with `--ros-args --params-file config`, in a
     process group of its own, logging to log_dir/<name>.log.
 
-    ros_args: more --ros-args for every node (a namespace, say); extra_args: {name: [more --ros-args]}.
+    ros_args: more --ros-args for every node (a namespace, say); extra_args: {name: [more --ros-args]};
+    prefix: a command that runs the node (`ip netns exec <host>`, say).
     """
     procs = {}
     for package, name in nodes:
-        args = [executable(package, name, env), '--ros-args', '--params-file', config, *ros_args,
+        args = [*prefix, executable(package, name, env), '--ros-args', '--params-file', config, *ros_args,
                 *(extra_args or {}).get(name, [])]
         with open(os.path.join(log_dir, f'{name}.log'), 'w') as log:
             procs[name] = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=cwd,
