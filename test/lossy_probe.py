@@ -1,8 +1,10 @@
-"""The vehicle side's probe for test_lossy_link.py, run on the vehicle's host: sends the goal (once a second,
-across the link to the planner) and records, until the goal or the timeout, every /cmd/safe receipt, the
-positions on /odom, /sim/collision and the filter's "nominal stale" diagnostics.  Prints one JSON line.
+"""The probe of test_lossy_link.py, run on one of the hosts.  On the vehicle (GX GY GZ given): sends the goal
+(once a second, across the link to the planner) and records, until the goal or the timeout, every /cmd/safe
+receipt, the positions on /odom, /sim/collision and the filter's "nominal stale" diagnostics.  On both: what
+arrives of /odom and /cmd/nominal, with our nodes' best-effort reader (qos.NEWEST) and with a reliable one
+(qos.STREAM) side by side: receipt time and the age of the stamp.  Prints one JSON line.
 
-python lossy_probe.py GX GY GZ TIMEOUT_S
+python lossy_probe.py TIMEOUT_S [GX GY GZ]
 """
 import json
 import sys
@@ -15,13 +17,22 @@ from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Bool
 
-from lcbf_ros.qos import LATCHED, STREAM
+from lcbf_ros.qos import LATCHED, NEWEST, STREAM
+
+STREAMS = (('/odom', Odometry), ('/cmd/nominal', Vector3Stamped))
 
 
 def main():
-    goal, timeout = np.array(sys.argv[1:4], float), float(sys.argv[4])
+    timeout, goal = float(sys.argv[1]), np.array(sys.argv[2:5], float) if len(sys.argv) > 2 else None
     rclpy.init()
     node = rclpy.create_node('lossy_probe')
+    arrivals = {}                           # '<topic> <qos>': [(receipt, stamp age)]
+    for topic, kind in STREAMS:
+        for name, qos in (('best_effort', NEWEST), ('reliable', STREAM)):
+            got = arrivals[f'{topic} {name}'] = []
+            node.create_subscription(kind, topic, lambda m, got=got: got.append((time.monotonic(), (
+                node.get_clock().now().nanoseconds - m.header.stamp.sec * 10**9 - m.header.stamp.nanosec) * 1e-9)),
+                qos)
     cmds, positions, collided, stale = [], [], [], []
     node.create_subscription(Vector3Stamped, '/cmd/safe', lambda m: cmds.append(time.monotonic()), STREAM)
     node.create_subscription(Odometry, '/odom', lambda m: positions.append(
@@ -32,21 +43,23 @@ def main():
     goal_pub = node.create_publisher(PoseStamped, '/goal_pose', STREAM)
     msg = PoseStamped()
     msg.header.frame_id = 'map'
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, goal)
+    if goal is not None:
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = map(float, goal)
     t0, sent, reached_at = time.monotonic(), -1.0, None
     while time.monotonic() - t0 < timeout and reached_at is None:
-        if time.monotonic() - sent >= 1.0:
+        if goal is not None and time.monotonic() - sent >= 1.0:
             goal_pub.publish(msg)
             sent = time.monotonic()
         rclpy.spin_once(node, timeout_sec=0.01)
-        if positions and np.linalg.norm(np.array(positions[-1][1:]) - goal) <= 0.5:
+        if goal is not None and positions and np.linalg.norm(np.array(positions[-1][1:]) - goal) <= 0.5:
             reached_at = time.monotonic()
     # The goal's first send starts the clock: the flight's time does not count discovery.
-    first_move = next((t for t, *p in positions if np.linalg.norm(np.array(p) - positions[0][1:]) > 0.05), None)
+    first_move = None if not positions else next(
+        (t for t, *p in positions if np.linalg.norm(np.array(p) - positions[0][1:]) > 0.05), None)
     print(json.dumps({'reached': reached_at is not None, 'collided': any(collided),
                       'time_s': None if reached_at is None or first_move is None else reached_at - first_move,
                       'cmd_times': cmds, 'odom_times': [t for t, *_ in positions], 'stale_reports': stale,
-                      't0': t0}))
+                      't0': t0, 'arrivals': arrivals}))
     rclpy.try_shutdown()
 
 

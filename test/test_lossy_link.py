@@ -20,29 +20,47 @@ GROUND = (('lcbf_ros', 'map_server'), ('lcbf_ros', 'planner'))
 VEHICLE = (('lcbf_ros', 'sim_plant'), ('lcbf_ros', 'safety_filter'))
 GOAL = (8.5, 8.5, 8.5)
 PROBE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'lossy_probe.py')
+GROUND_WINDOW = 12.0     # s: the ground probe's record, about the flight
 
 pytestmark = pytest.mark.skipif(not available(), reason='needs root, iproute2 and /dev/net/tun')
 
 
 def fly(link, config, env, log_dir, timeout=60.0, outage=None):
-    """One flight across `link`: the probe's record (lossy_probe.py).  outage: (after s, for s) the link is down."""
+    """One flight across `link`: the vehicle probe's record (lossy_probe.py), and the ground probe's under
+    'ground' (GROUND_WINDOW s from the start).  outage: (after s, for s) the link is down."""
     env = dict(env, FASTDDS_BUILTIN_TRANSPORTS='UDPv4')       # no shared memory between the hosts
     os.makedirs(log_dir, exist_ok=True)
     procs = {**start_nodes(GROUND, str(config), log_dir, env, prefix=link.enter('ground')),
              **start_nodes(VEHICLE, str(config), log_dir, env, prefix=link.enter('vehicle'))}
     try:
-        probe = subprocess.Popen(link.enter('vehicle') + [sys.executable, PROBE, *map(str, GOAL), str(timeout)],
-                                 env=env, stdout=subprocess.PIPE, text=True)
+        probes = [subprocess.Popen(link.enter(side) + [sys.executable, PROBE, *args], env=env,
+                                   stdout=subprocess.PIPE, text=True)
+                  for side, args in (('vehicle', [str(timeout), *map(str, GOAL)]),
+                                     ('ground', [str(GROUND_WINDOW)]))]
         if outage is not None:
             time.sleep(outage[0])
             link.down = True
             time.sleep(outage[1])
             link.down = False
-        out, _ = probe.communicate(timeout=timeout + 30)
+        vehicle, ground = (json.loads(p.communicate(timeout=timeout + 30)[0].strip().splitlines()[-1])
+                           for p in probes)
         assert all(p.poll() is None for p in procs.values()), 'a node died'
     finally:
         stop_nodes(procs)
-    return json.loads(out.strip().splitlines()[-1])
+    return dict(vehicle, ground=ground)
+
+
+def across(record):
+    """{stream: (Hz, stamp age p50, p99 in ms)} of what crossed the link: /odom at the ground, /cmd/nominal at
+    the vehicle, each through a best-effort reader (ours) and a reliable one."""
+    out = {}
+    for topic, side in (('/odom', record['ground']), ('/cmd/nominal', record)):
+        for qos in ('best_effort', 'reliable'):
+            got = np.array(side['arrivals'][f'{topic} {qos}']).reshape(-1, 2)
+            span = got[-1, 0] - got[0, 0] if len(got) > 1 else np.inf
+            out[f'{topic} {qos}'] = (len(got) / span, *np.percentile(1e3 * got[:, 1], [50, 99])) if len(got) else \
+                (0.0, np.nan, np.nan)
+    return out
 
 
 def intervals(record):
@@ -61,6 +79,8 @@ def test_a_flight_over_a_lossy_link_keeps_the_command_rate_and_arrives(small_con
     print(f"clean: {clean['time_s']:.1f} s; lossy ({100 * loss:.0f}% dropped): {lossy['time_s']:.1f} s, cmd/safe "
           f"{1e3 / gaps.mean():.1f} Hz, p99 interval {np.percentile(gaps, 99):.1f} ms, largest {gaps.max():.1f} ms, "
           f"{len(lossy['stale_reports'])} 'nominal stale' reports")
+    for stream, (hz, p50, p99) in across(lossy).items():
+        print(f'  across the lossy link, {stream}: {hz:.1f} Hz, stamp age p50 {p50:.1f} ms, p99 {p99:.1f} ms')
     for record in (clean, lossy):
         assert record['reached'] and not record['collided']
     # Sanity bounds for a loaded machine (make test); the figures idle are in the README (Reliability).
