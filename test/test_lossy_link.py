@@ -11,10 +11,8 @@ import time
 import numpy as np
 import pytest
 
+from lcbf_ros.lossy_link import LossyLink, available
 from lcbf_ros.processes import start_nodes, stop_nodes
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from lossy_link import LossyLink, available  # noqa: E402  (test/, beside this file)
 
 GROUND = (('lcbf_ros', 'map_server'), ('lcbf_ros', 'planner'))
 VEHICLE = (('lcbf_ros', 'sim_plant'), ('lcbf_ros', 'safety_filter'))

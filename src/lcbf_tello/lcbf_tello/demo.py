@@ -4,6 +4,7 @@ The emulator runs on a test host of its own (lcbf_tello.testhost: needs root and
 takes off through ~/takeoff once the bridge's state flows, sends the goal, and judges clearance on
 the emulator's true position, not on the bridge's estimate.  Otherwise it is lcbf_ros's demo.
 """
+import argparse
 import os
 import sys
 
@@ -20,8 +21,9 @@ class TelloRig(demo.SimRig):
     title = 'tello_bridge and the emulator'
     clearance_from = 'emulator true position'
 
-    def __init__(self):
-        self.emulator = None
+    def __init__(self, link=None):
+        """link: (loss, delay s, jitter s) of a lossy link to the emulator (testhost.EmulatedTello)."""
+        self.emulator, self.link = None, link
         self.takeoff = self.client = None
 
     def start(self, config, out_dir, domain_id):
@@ -32,7 +34,7 @@ class TelloRig(demo.SimRig):
             os.remove(self.track)
         self.emulator = EmulatedTello(domain_id, os.path.join(out_dir, 'emulator.log'), '--start', *map(str, ground),
                                       '--track', self.track, '--constants',
-                                      *map(str, config['sim_plant']['model_constants'])).start()
+                                      *map(str, config['sim_plant']['model_constants']), link=self.link).start()
         return {'tello_bridge': ['-p', f'tello_host:={self.emulator.address}', '-p', f'origin:={ground}']}
 
     def airborne(self, node, flight):
@@ -60,7 +62,12 @@ class TelloRig(demo.SimRig):
 
 
 def main(argv=None):
-    return demo.main(argv, TelloRig(), config='tello_hw.yaml', out='out/demo-tello', timeout=90.0)
+    """--link LOSS DELAY JITTER: the emulator behind a lossy link (a fraction lost, seconds each way); the
+    other options are lcbf_ros's demo's."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument('--link', nargs=3, type=float, metavar=('LOSS', 'DELAY', 'JITTER'))
+    args, rest = parser.parse_known_args(argv)
+    return demo.main(rest, TelloRig(args.link), config='tello_hw.yaml', out='out/demo-tello', timeout=90.0)
 
 
 if __name__ == '__main__':

@@ -1,10 +1,12 @@
 """Closed loop with no hardware: map_server, planner, safety_filter and tello_bridge flying the Tello
-emulator across the 4 x 4 x 4 m room of Table I(c) (the demo-tello run)."""
+emulator across the 4 x 4 x 4 m room of Table I(c) (the demo-tello run); then with the emulator behind a
+lossy link, as the Tello's Wi-Fi."""
 import json
 import os
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 
 from lcbf_ros.processes import executable
@@ -25,3 +27,22 @@ def test_room_crossing_without_collision(tmp_path, node_env):
     assert summary['min_clearance_m'] > 0 and summary['clearance_from'] == 'emulator true position'
     assert all(c == 0 for c in summary['node_exit_codes'].values())
     assert summary['recorded_messages']['/tello/battery'] > 0
+
+
+def test_room_crossing_over_a_lossy_link_to_the_tello(tmp_path, node_env):
+    """10% loss and 30 +/- 10 ms each way between the bridge and the emulator (lcbf_ros.lossy_link): the flight
+    arrives with no collision, the rc stream reaches the drone at about 90% of its 20 Hz, and the drone never
+    lands by itself (its 15 s watchdog)."""
+    code = subprocess.run([executable('lcbf_tello', 'demo', node_env), '--link', '0.1', '0.03', '0.01'],
+                          env=node_env, cwd=tmp_path, timeout=300).returncode
+    out = tmp_path / 'out' / 'demo-tello'
+    summary = json.loads((out / 'summary.json').read_text())
+    lines = [line.split(' ', 1) for line in (out / 'emulator.log').read_text().splitlines() if ' rc ' in f' {line} ']
+    rc = np.array([float(t) for t, text in lines if text.startswith('rc ')])
+    gaps = np.diff(rc)
+    flying = gaps[gaps < 1.0]                      # the stream, not the pauses before take-off and after landing
+    print(f"tello over a lossy link: {summary['time_to_goal_s']} s, min clearance {summary['min_clearance_m']} m; "
+          f"rc at the drone {1 / flying.mean():.1f} Hz, largest gap {flying.max() * 1e3:.0f} ms")
+    assert code == 0 and summary['reached_goal'] and not summary['collided']
+    assert 15.0 <= 1 / flying.mean() <= 21.0 and flying.max() < 0.5
+    assert 'landed by itself' not in (out / 'tello_bridge.log').read_text()
