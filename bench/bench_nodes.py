@@ -10,9 +10,12 @@ in the same run).  A probe measures, for 20 s:
   - the CPU of safety_filter and of the relay, from /proc/<pid>/stat, in % of one core;
   - the interval between /cmd/safe receipts at the probe (p50, p99, max; the relay's beside it);
   - at the end, the time from SIGINT to the exit of the last of the four nodes.
+The suite runs --runs times in a row (default 5); in every run the latency p50 and p99 and the filter's CPU
+must be within 1.3x the relay's (bench/relay_node.py: the same two 100 Hz streams in, the same messages out).
 Targets: latency p99 <= 5 ms, jitter p99 <= 1 ms on the idle machine, safety_filter CPU <= 30%, exits
 within 0.5 s.
 """
+import argparse
 import os
 import subprocess
 import sys
@@ -89,6 +92,58 @@ class Probe:
         rclpy.try_shutdown(context=self.ctx)
 
 
+def suite_run(config, logs, env, goal):
+    """The four nodes and the relay for WINDOW s after a warm-up: the figures of one run."""
+    procs = start_nodes(SUITE, config, logs, env)
+    procs['relay'] = subprocess.Popen([sys.executable, os.path.join(ROOT, 'bench', 'relay_node.py')],
+                                      env=env, start_new_session=True)
+    probe = Probe()
+    try:
+        probe.spin(5.0, goal)               # warm-up: map, first route, caches
+        probe.clear()
+        cpu0 = {name: cpu_seconds(procs[name].pid) for name in ('safety_filter', 'relay')}
+        t1 = time.monotonic()
+        probe.spin(WINDOW)
+        elapsed = time.monotonic() - t1
+        cpu = {name: 100 * (cpu_seconds(procs[name].pid) - c) / elapsed for name, c in cpu0.items()}
+        lat, jitter = probe.lat, probe.jitter_after_warmup()
+        gaps = {topic: np.diff(t) * 1e3 for topic, t in probe.received.items()}
+    finally:
+        probe.close()
+        stop_nodes({'relay': procs.pop('relay')})
+        signalled = time.monotonic()
+        codes = stop_nodes(procs)       # SIGINT to all four, then waits for each: the slowest's exit
+        exit_s = time.monotonic() - signalled
+    f, r = np.array(lat['/cmd/safe']), np.array(lat['/bench/relay'])
+    g, gr = gaps['/cmd/safe'], gaps['/bench/relay']
+    return {'p50': np.percentile(f, 50), 'p99': np.percentile(f, 99), 'r50': np.percentile(r, 50),
+            'r99': np.percentile(r, 99), 'cpu': cpu['safety_filter'], 'cpu_relay': cpu['relay'],
+            'rate': len(f) / elapsed, 'elapsed': elapsed, 'jitter': jitter, 'gaps': g, 'gaps_relay': gr,
+            'gap_max': g.max(), 'exit_s': exit_s, 'codes': codes}
+
+
+def print_table(run, idle_jitter):
+    g, gr = run['gaps'], run['gaps_relay']
+    print(f'node suite over DDS, {run["elapsed"]:.0f} s window, /cmd/safe at {run["rate"]:.1f} Hz')
+    print('| measure                                  |    p50 |    p99 | baseline p50 | baseline p99 | p50 ratio |')
+    print('|------------------------------------------|--------|--------|--------------|--------------|-----------|')
+    print(f'| /odom -> /cmd/safe latency (ms)          | {run["p50"]:6.2f} | {run["p99"]:6.2f} | '
+          f'{run["r50"]:12.2f} | {run["r99"]:12.2f} | {run["p50"] / run["r50"]:9.2f} |')
+    print(f'| /cmd/safe interval at the probe (ms)     | {np.percentile(g, 50):6.2f} | {np.percentile(g, 99):6.2f} | '
+          f'{np.percentile(gr, 50):12.2f} | {np.percentile(gr, 99):12.2f} | '
+          f'{np.percentile(g, 50) / np.percentile(gr, 50):9.2f} |')
+    print(f'| timer jitter, filter alone (ms)          |      - | {np.median(idle_jitter):6.3f} | '
+          f'{"-":>12} | {"-":>12} | {"-":>9} |')
+    print(f'| timer jitter, in the full suite (ms)     |      - | {np.median(run["jitter"]):6.3f} | '
+          f'{"-":>12} | {"-":>12} | {"-":>9} |')
+    print(f'| CPU, % of one core (filter vs relay)     | {run["cpu"]:6.1f} |      - | '
+          f'{run["cpu_relay"]:12.1f} | {"-":>12} | {run["cpu"] / max(run["cpu_relay"], 0.1):9.2f} |')
+    print('(baseline: bench/relay_node.py, the cheapest node with the filter\'s streams, in the same run; '
+          'jitter: the median of the node\'s rolling p99)')
+    print(f'largest /cmd/safe interval: {g.max():.1f} ms (the relay\'s: {gr.max():.1f} ms)')
+    print(f'SIGINT to the exit of the last of the four nodes: {run["exit_s"]:.2f} s, exit codes {run["codes"]}')
+
+
 def main():
     env = dict(sourced_environment(os.path.join(ROOT, 'install')), ROS_DOMAIN_ID=str(DOMAIN))
     logs = os.path.join(ROOT, 'out', 'bench_nodes')
@@ -110,56 +165,29 @@ def main():
         probe.close()
         stop_nodes(procs)
 
-    procs = start_nodes(SUITE, config, logs, env)
-    procs['relay'] = subprocess.Popen([sys.executable, os.path.join(ROOT, 'bench', 'relay_node.py')],
-                                      env=env, start_new_session=True)
-    probe = Probe()
-    try:
-        probe.spin(5.0, goal)               # warm-up: map, first route, caches
-        probe.clear()
-        cpu0 = {name: cpu_seconds(procs[name].pid) for name in ('safety_filter', 'relay')}
-        t1 = time.monotonic()
-        probe.spin(WINDOW)
-        elapsed = time.monotonic() - t1
-        cpu = {name: 100 * (cpu_seconds(procs[name].pid) - c) / elapsed for name, c in cpu0.items()}
-        lat, jitter = probe.lat, probe.jitter_after_warmup()
-        gaps = {topic: np.diff(t) * 1e3 for topic, t in probe.received.items()}
-    finally:
-        probe.close()
-        stop_nodes({'relay': procs.pop('relay')})
-        signalled = time.monotonic()
-        codes = stop_nodes(procs)       # SIGINT to all four, then waits for each: the slowest's exit
-        exit_s = time.monotonic() - signalled
-
-    f, r = np.array(lat['/cmd/safe']), np.array(lat['/bench/relay'])
-    rate = len(f) / elapsed
-    print(f'node suite over DDS, {elapsed:.0f} s window, /cmd/safe at {rate:.1f} Hz')
-    print('| measure                                  |    p50 |    p99 | baseline p50 | baseline p99 | p50 ratio |')
-    print('|------------------------------------------|--------|--------|--------------|--------------|-----------|')
-    print(f'| /odom -> /cmd/safe latency (ms)          | {np.percentile(f, 50):6.2f} | {np.percentile(f, 99):6.2f} | '
-          f'{np.percentile(r, 50):12.2f} | {np.percentile(r, 99):12.2f} | '
-          f'{np.percentile(f, 50) / np.percentile(r, 50):9.2f} |')
-    g, gr = gaps['/cmd/safe'], gaps['/bench/relay']
-    print(f'| /cmd/safe interval at the probe (ms)     | {np.percentile(g, 50):6.2f} | {np.percentile(g, 99):6.2f} | '
-          f'{np.percentile(gr, 50):12.2f} | {np.percentile(gr, 99):12.2f} | '
-          f'{np.percentile(g, 50) / np.percentile(gr, 50):9.2f} |')
-    print(f'| timer jitter, filter alone (ms)          |      - | {np.median(idle_jitter):6.3f} | '
-          f'{"-":>12} | {"-":>12} | {"-":>9} |')
-    print(f'| timer jitter, in the full suite (ms)     |      - | {np.median(jitter):6.3f} | '
-          f'{"-":>12} | {"-":>12} | {"-":>9} |')
-    print(f'| CPU, % of one core (filter vs relay)     | {cpu["safety_filter"]:6.1f} |      - | '
-          f'{cpu["relay"]:12.1f} | {"-":>12} | {cpu["safety_filter"] / max(cpu["relay"], 0.1):9.2f} |')
-    print('(baseline: bench/relay_node.py, the cheapest /odom -> stamped command node, in the same run; '
-          'jitter: the median of the node\'s rolling p99)')
-    print(f'largest /cmd/safe interval: {g.max():.1f} ms (the relay\'s: {gr.max():.1f} ms)')
-    print(f'SIGINT to the exit of the last of the four nodes: {exit_s:.2f} s, exit codes {codes}')
-    checks = [(f'latency p99 <= 5 ms (got {np.percentile(f, 99):.2f})', np.percentile(f, 99) <= 5.0),
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--runs', type=int, default=5, help='suite runs in a row (the ratio targets hold in each)')
+    runs = [suite_run(config, logs, env, goal) for _ in range(parser.parse_args().runs)]
+    for i, run in enumerate(runs):
+        print(f"run {i + 1}: latency p50 {run['p50']:.2f} / p99 {run['p99']:.2f} ms, relay {run['r50']:.2f} / "
+              f"{run['r99']:.2f} ms ({run['p50'] / run['r50']:.2f}x / {run['p99'] / run['r99']:.2f}x); CPU "
+              f"{run['cpu']:.1f}% against {run['cpu_relay']:.1f}% ({run['cpu'] / max(run['cpu_relay'], 0.1):.2f}x); "
+              f"/cmd/safe {run['rate']:.1f} Hz, largest interval {run['gap_max']:.1f} ms")
+    last = runs[-1]
+    print_table(last, idle_jitter)
+    checks = [(f'latency p99 <= 5 ms (got {last["p99"]:.2f})', last['p99'] <= 5.0),
               (f'timer jitter p99 <= 1 ms, filter alone (got {np.median(idle_jitter):.3f})',
                np.median(idle_jitter) <= 1.0),
-              (f'safety_filter CPU <= 30% (got {cpu["safety_filter"]:.1f}%)', cpu['safety_filter'] <= 30.0),
-              (f'/cmd/safe at 100 +/- 5 Hz (got {rate:.1f})', 95 <= rate <= 105),
-              (f'every node exits 0 within 0.5 s of SIGINT (got {exit_s:.2f} s)',
-               exit_s <= 0.5 and set(codes.values()) == {0})]
+              (f'safety_filter CPU <= 30% (got {last["cpu"]:.1f}%)', last['cpu'] <= 30.0),
+              (f'/cmd/safe at 100 +/- 5 Hz (got {last["rate"]:.1f})', 95 <= last['rate'] <= 105),
+              (f'every node exits 0 within 0.5 s of SIGINT (got {last["exit_s"]:.2f} s)',
+               last['exit_s'] <= 0.5 and set(last['codes'].values()) == {0})]
+    for i, run in enumerate(runs):
+        fair = run['p50'] <= 1.3 * run['r50'] and run['p99'] <= 1.3 * run['r99']
+        checks += [(f'run {i + 1}: latency p50 and p99 <= 1.3x the relay\'s (got {run["p50"] / run["r50"]:.2f}x, '
+                    f'{run["p99"] / run["r99"]:.2f}x)', fair),
+                   (f'run {i + 1}: CPU <= 1.3x the relay with the same streams (got '
+                    f'{run["cpu"] / max(run["cpu_relay"], 0.1):.2f}x)', run['cpu'] <= 1.3 * run['cpu_relay'])]
     for text, ok in checks:
         print(f'{"PASS" if ok else "FAIL"}  {text}')
     return 0 if all(ok for _, ok in checks) else 1
