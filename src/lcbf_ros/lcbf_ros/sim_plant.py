@@ -155,7 +155,7 @@ class SimPlant(Node):
             self.publish_scan()
 
     def check_collision(self, positions, moving, dt):
-        """Whether the robot touched a cube at any of `positions` (one per integration step): the static
+        """Flag a collision if the robot touched a cube at any of `positions` (one per integration step): the static
         cubes in one query (the tick's cost on a loaded machine), the moving ones step by step."""
         gaps = self.world.distance(positions, max_range=1.0 + self.params['robot_radius'])
         if moving is not None:
