@@ -26,7 +26,7 @@ CLEAR_ALL_ABOVE = 4096
 BATCH = 512             # points per compute() call in prepare(): (points x near cubes) arrays stay small
 DENSE_PAIRS = 32768     # (point, cube) pairs under which every point takes every cube near its batch
 NEAREST = 8             # else each point takes its NEAREST cubes, and its own ball only if one beyond can matter
-BUDGET_BATCH = 256      # the first batch of a lookup with a deadline: 0.2-3 ms (solid cubes to a dense voxel map)
+BUDGET_BATCH = 64       # the first batch of a lookup with a deadline: 0.1-0.6 ms (solid cubes to a dense voxel map)
 
 
 @dataclass
@@ -169,8 +169,9 @@ class DCache:
         asked again, with no map change between, gets the same array.
 
         deadline (time.perf_counter() s): the points not cached are computed in increasing `order` (an array of
-        the box's shape), BUDGET_BATCH first whatever the time, then batches sized to what the time left holds at
-        the last one's cost per point, none begun after the deadline; those left are nan, for a later lookup."""
+        the box's shape), BUDGET_BATCH first whatever the time, then batches sized to half what the time left holds at
+        the last one's cost per point (at most twice the last), none begun after the deadline; those left are nan,
+        for a later lookup."""
         box = (tuple(lo), tuple(hi))
         if self._last is not None and self._last[0] == box:
             return self._last[1]
@@ -199,8 +200,9 @@ class DCache:
                     if now >= deadline and start < len(idx):
                         complete = False
                         break
-                    # The next batch: what the time left holds at this batch's cost per point, with a margin.
-                    size = max(1, int(0.8 * (deadline - now) * len(part) / max(now - began, 1e-9)))
+                    # The next batch: half what the time left holds at this batch's cost per point, and at most
+                    # twice this one (the cost per point grows with the batch: more cubes near a larger box).
+                    size = max(1, min(2 * len(part), int(0.5 * (deadline - now) * len(part) / max(now - began, 1e-9))))
             for key, in_chunk, in_box in pieces:
                 self._chunk(key)[in_chunk] = D[in_box]
         D.flags.writeable = False
