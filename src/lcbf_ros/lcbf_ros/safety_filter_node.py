@@ -59,7 +59,6 @@ class SafetyFilterNode(Node):
         self.yaw = 0.0
         self.nominal = self.u_nom_time = None
         self.last_publish = -np.inf
-        self.filled = False            # whether the last command was the timer's, for a period without odom
         self.ticks = 0
         self.tick_times = collections.deque(maxlen=1001)     # for the timer's period jitter
         stamped = self.params['enable_stamped_cmd_vel']
@@ -115,25 +114,23 @@ class SafetyFilterNode(Node):
         if self.model.velocity_commands:          # only a Twist in base_link needs it
             self.yaw = yaw_of(msg)
         self.x_time, self.x_stamp = self.now(), msg.header.stamp
-        if self.x_time - self.last_publish >= 0.5 * self.period or self.filled:
-            self.publish()        # after a fill at once: the fill came from an older state
+        if self.x_time - self.last_publish >= 0.5 * self.period:
+            self.publish()
 
     def on_nominal(self, command):
         self.nominal, self.u_nom_time = command, self.now()
 
     def on_timer(self):
-        """A command for every period in which no odom came: the rate holds when odom slows or stops.  It waits
-        on odom's arrival, not on the last command, and the odom after it is sent at once: a tick just before
-        each odom could otherwise send from the state of the period before and leave the fresh one under the
-        half-period limit, locked in phase with odom."""
+        """A command for every period in which no odom came: the rate holds when odom stops.  It waits on odom's
+        arrival, not on the last command: one that sent whenever no command had gone out since its last tick
+        could tick just before each odom, send from the state of the period before and leave the fresh one under
+        the half-period limit, locked in phase with odom."""
         self.ticks += 1
         self.tick_times.append(time.monotonic())
         if self.x_time is None or self.now() - self.x_time >= self.period:
             self.publish()
-            self.filled = True
 
     def publish(self):
-        self.filled = False
         ready = self.maps.take()
         if ready is not None:
             self.use_map(*ready)

@@ -20,14 +20,14 @@ def node(domain_id):
 
 def test_each_command_comes_from_the_newest_odom_and_the_timer_only_fills_a_silent_period(node):
     """Ticks 0.1 ms before each odom (the phase that locked the old timer onto the state of the period
-    before): every odom gets its command, and the timer sends none but the first, before any odom.  Then odom
-    stops: the timer keeps 100 Hz."""
+    before): every odom but the first (0.1 ms after the first tick's, before any odom) gets its command, and
+    the timer sends no other.  Then odom stops: the timer keeps 100 Hz."""
     clock, sent = [0.0], []
     node.now = lambda: clock[0]
 
     def record():                  # the node's bookkeeping, without a filter step
         sent.append((clock[0], node.x_time))
-        node.last_publish, node.filled = clock[0], False
+        node.last_publish = clock[0]
     node.publish = record
     for i in range(100):
         clock[0] = i * 0.01 - 1e-4
@@ -35,7 +35,7 @@ def test_each_command_comes_from_the_newest_odom_and_the_timer_only_fills_a_sile
         clock[0] = i * 0.01 + (3e-4 if i % 7 == 3 else 0.0)          # now and then a little late
         node.on_odom(Odometry())
     by_odom = [t for t, x_time in sent if x_time == t]
-    assert len(by_odom) == 100 and len(sent) == 101, sent[:5]         # and the first tick's, before any odom
+    assert len(by_odom) == 99 and len(sent) == 100, sent[:5]          # the first odom: just after the first tick
     clock[0] = 1.0
     silent = []
     for i in range(1, 101):
@@ -43,23 +43,26 @@ def test_each_command_comes_from_the_newest_odom_and_the_timer_only_fills_a_sile
         before = len(sent)
         node.on_timer()
         silent.append(len(sent) - before)
-    assert sum(silent) >= 99 and np.all(np.array([t for t, _ in sent[101:]]) > 0.99)
+    assert sum(silent) >= 99 and np.all(np.array([t for t, _ in sent[100:]]) > 0.99)
 
 
-def test_odom_at_90_hz_still_gets_100_commands_a_second_each_from_the_newest_state(node):
-    """Odom every 11 ms, ticks every 10 ms: the timer fills the periods without odom, and the odom after a
-    fill is sent at once (the fill came from the state before), so the rate holds and none lags behind."""
+def test_odom_at_90_hz_gets_a_command_each_from_the_newest_state_and_no_bursts(node):
+    """Odom every 11 ms, ticks every 10 ms: commands come at about odom's rate, each from the newest state then
+    (a fill only after a whole period without odom), never two within a quarter period (the rate stays at or
+    under 100 Hz, as the two-suite and lossy-link tests hold it)."""
     clock, sent = [0.0], []
     node.now = lambda: clock[0]
 
     def record():
-        sent.append(clock[0])
-        node.last_publish, node.filled = clock[0], False
+        sent.append((clock[0], node.x_time))
+        node.last_publish = clock[0]
     node.publish = record
     events = sorted([(i * 0.011, 'odom') for i in range(91)] + [(0.0005 + i * 0.01, 'tick') for i in range(100)])
     for t, what in events:
         clock[0] = t
         node.on_odom(Odometry()) if what == 'odom' else node.on_timer()
-    assert len(sent) >= 98 and np.diff(sent).max() <= 0.0115
-    odom_times = np.array([t for t, what in events if what == 'odom'])
-    assert all(t in sent for t in odom_times[1:])        # every odom got its command
+    times = np.array([t for t, _ in sent])
+    odom = np.array([t for t, what in events if what == 'odom'])
+    newest = [odom[odom <= t].max() for t in times]
+    assert 88 <= len(sent) <= 101 and np.diff(times).min() >= 0.0025
+    assert all(x_time == n for (_, x_time), n in zip(sent, newest))
