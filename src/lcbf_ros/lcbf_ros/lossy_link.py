@@ -113,12 +113,12 @@ class LossyLink:
                 subprocess.run(['ip', 'netns', 'del', name], check=False, capture_output=True)
 
     def _carry(self):
-        ground, vehicle = self._fds.values()
-        other = {ground: vehicle, vehicle: ground}
+        one, two = self._fds.values()                # the two hosts' devices, whatever the sides are called
+        other = {one: two, two: one}
         queue, order = [], 0                      # (due time, order, fd to write, packet)
         while not self._stop.is_set():
             timeout = 0.05 if not queue else max(0.0, queue[0][0] - time.monotonic())
-            readable, _, _ = select.select([ground, vehicle], [], [], timeout)
+            readable, _, _ = select.select([one, two], [], [], timeout)
             now = time.monotonic()
             for fd in readable:
                 packet = os.read(fd, 65535)
