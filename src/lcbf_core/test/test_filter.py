@@ -54,7 +54,7 @@ def test_step_never_raises_on_numbers(uav, values):
     model, P = uav
     filt = LyapunovCBFFilter(model, P, CubeWorld([[2.0, 0, 0]], [1.0]))
     out = filt.step(0.0, np.array(values[:10]), np.array(values[10:]))
-    assert out.status in ('ok', 'fallback_infeasible', 'fallback_outside', 'invalid_input')
+    assert out.status in ('ok', 'hold_limited', 'fallback_infeasible', 'fallback_outside', 'invalid_input')
     assert np.all(np.isfinite(out.u))
     assert np.all(out.u >= model.u_min - 1e-12) and np.all(out.u <= model.u_max + 1e-12)
 
