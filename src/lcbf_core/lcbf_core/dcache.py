@@ -54,9 +54,10 @@ class DCache:
         self.reach = float(np.sqrt(2.0 * self.b / self.lam))
         self.max_chunks = max_chunks
         self._chunks = OrderedDict()
-        self._last = None             # ((lo, hi), D) of the last lookup: the robot's box stays for ~10 steps
+        self._last = None             # ((lo, hi), D, no nan in D) of the last lookup: the box stays for ~10 steps
         self._grown = None            # (world, its grown half-edges, their max): one attribute, one store
         self.points_computed = 0
+        self.left = 0                 # needed points the last lookup's deadline left nan
         self._index(world)
 
     @staticmethod
@@ -164,51 +165,81 @@ class DCache:
             self._chunks.move_to_end(key)
         return chunk
 
-    def lookup(self, lo, hi, order=None, deadline=None):
+    def lookup(self, lo, hi, order=None, deadline=None, beat=None, greedy=False):
         """D on the lattice box lo..hi (inclusive), computing the points not cached yet.  Read-only: the same box
-        asked again, with no map change between, gets the same array.
+        asked again, with no map change between, gets the same array unless points are computed.
 
-        deadline (time.perf_counter() s): the points not cached are computed in increasing `order` (an array of
-        the box's shape), BUDGET_BATCH first whatever the time, then batches sized to half what the time left holds at
-        the last one's cost per point (at most twice the last), none begun after the deadline; those left are nan,
-        for a later lookup."""
-        box = (tuple(lo), tuple(hi))
+        order (an array of the box's shape): the points not cached are computed in increasing order.
+        beat (a float, with order): only the points that may be the argmax of D - order over D > 0, order < b and
+        beat it are needed (needed()); greedy: nor those that cannot beat the best D - order found so far, which
+        leaves that argmax exact (the switch of the filter, with order = V).  The others stay nan.
+        deadline (time.perf_counter() s): BUDGET_BATCH points first whatever the time, then batches sized to half
+        what the time left holds at the last one's cost per point (at most twice the last), none begun after
+        the deadline; those left are nan, for a later lookup.  Without a deadline, needed points go in batches
+        of BUDGET_BATCH doubling, so that the best found prunes the rest.  When at most BATCH points are missing,
+        all of them are needed.  self.left: how many needed points the deadline left."""
+        box, self.left = (tuple(lo), tuple(hi)), 0
         if self._last is not None and self._last[0] == box:
-            return self._last[1]
-        pieces = list(self._pieces(lo, hi))
-        if len(pieces) == 1:
-            key, in_chunk, _ = pieces[0]
-            D = self._chunk(key)[in_chunk].copy()
+            D, whole = self._last[1:]
+            if whole:
+                return D
         else:
-            D = np.empty(tuple(hi - lo + 1))
-            for key, in_chunk, in_box in pieces:
-                D[in_box] = self._chunk(key)[in_chunk]
-        missing = np.isnan(D)
-        complete = True
-        if missing.any():
-            idx = np.argwhere(missing)
-            if deadline is None:
-                D[missing] = self.compute((idx + lo) * self.dq)
+            pieces = list(self._pieces(lo, hi))
+            if len(pieces) == 1:
+                key, in_chunk, _ = pieces[0]
+                D = self._chunk(key)[in_chunk].copy()
             else:
-                idx, start, size = idx[np.argsort(order[missing], kind='stable')], 0, BUDGET_BATCH
-                while start < len(idx):
-                    began = time.perf_counter()
-                    part = idx[start:start + size]
-                    D[tuple(part.T)] = self.compute((part + lo) * self.dq)
-                    start += len(part)
-                    now = time.perf_counter()
-                    if now >= deadline and start < len(idx):
-                        complete = False
-                        break
-                    # The next batch: half what the time left holds at this batch's cost per point, and at most
-                    # twice this one (the cost per point grows with the batch: more cubes near a larger box).
-                    size = max(1, min(2 * len(part), int(0.5 * (deadline - now) * len(part) / max(now - began, 1e-9))))
-            for key, in_chunk, in_box in pieces:
-                self._chunk(key)[in_chunk] = D[in_box]
+                D = np.empty(tuple(hi - lo + 1))
+                for key, in_chunk, in_box in pieces:
+                    D[in_box] = self._chunk(key)[in_chunk]
+            D.flags.writeable = False
+            self._last = box, D, not np.isnan(D).any()
+        todo = np.isnan(D)
+        if np.count_nonzero(todo) > BATCH:
+            # A cold box: the pruning pays.  A slab of new points as the box moves in flight goes in one call, as
+            # each call costs more than its points, and leaves the box whole for the steps that follow.
+            todo &= self.needed(D, order, beat, greedy)
+        else:
+            beat = None
+        if not todo.any():
+            return D
+        D, size, batched = D.copy(), BUDGET_BATCH, deadline is not None or beat is not None
+        while todo.any():
+            idx = np.argwhere(todo)
+            if order is not None:
+                idx = idx[np.argsort(order[todo], kind='stable')]
+            part = idx[:size] if batched else idx
+            began = time.perf_counter()
+            D[tuple(part.T)] = self.compute((part + lo) * self.dq)
+            now = time.perf_counter()
+            todo = np.isnan(D) & self.needed(D, order, beat, greedy)
+            if deadline is not None:
+                if now >= deadline:
+                    break
+                # The next batch: half what the time left holds at this batch's cost per point, and at most
+                # twice this one (the cost per point grows with the batch: more cubes near a larger box).
+                size = max(1, min(2 * len(part), int(0.5 * (deadline - now) * len(part) / max(now - began, 1e-9))))
+            else:
+                size = 2 * len(part)
+        self.left = int(np.count_nonzero(todo))
+        for key, in_chunk, in_box in self._pieces(lo, hi):
+            self._chunk(key)[in_chunk] = D[in_box]
         D.flags.writeable = False
-        if complete:
-            self._last = box, D
+        self._last = box, D, not np.isnan(D).any()
         return D
+
+    def needed(self, D, order, beat, greedy=False):
+        """The points of D (the box's, nan where not computed) that lookup(order=order, beat=beat, greedy=greedy)
+        needs: order < b and b - eps - order (D <= b - eps bounds D - order) at least beat and, greedy, the best
+        D - order over the computed points with D > 0 and order < b.  All of them when beat is None."""
+        if beat is None:
+            return np.ones(D.shape, bool)
+        inside = order < self.b
+        if greedy:
+            found = inside & (D > 0)                                     # nan > 0 is False
+            if found.any():
+                beat = max(beat, float((D - order)[found].max()))
+        return inside & (self.b - self.eps - order >= beat)
 
     def at(self, index):
         """D at one lattice index (k,)."""

@@ -281,20 +281,23 @@ class LyapunovCBFFilter:
             self.n_candidates = self.deferred = 0
             return False
         inside = box.values < self.b
-        # D for the whole box, not just the ellipsoid: fewer, larger batches as the box moves.
-        deadline = time.perf_counter() + self.step_budget if self.step_budget else None
-        D = self.cache.lookup(box.lo, box.hi, box.values, deadline)
-        self.deferred = int(np.count_nonzero(inside & np.isnan(D))) if deadline else 0
-        candidates = inside & (D > 0)                 # not the deferred (nan) points
-        self.n_candidates = int(np.count_nonzero(candidates))
-        if self.n_candidates == 0:
-            return False
-        h = np.where(candidates, D - box.values, -np.inf)
         h_active = -np.inf
         if self.active is not None:
             D_active = self._active_D(t)[0]
             if D_active > 0:
                 h_active = D_active - self.lattice.V_at(x, self.active * self.dq)
+        # D only where a point can beat the active one and, without moving cubes (which lower D), the best found:
+        # D <= b - eps bounds h = D - V, so the argmax is exact and a cold step computes a fraction of the box.
+        deadline = time.perf_counter() + self.step_budget if self.step_budget else None
+        greedy = self.moving is None
+        D = self.cache.lookup(box.lo, box.hi, box.values, deadline, beat=h_active, greedy=greedy)
+        self.deferred = self.cache.left
+        candidates = inside & (D > 0)                 # not the deferred or unneeded (nan) points
+        self.n_candidates = int(np.count_nonzero(candidates))
+        if self.n_candidates == 0:
+            # No point is a candidate: keep the active only if it beats every point left uncomputed.
+            return not self.deferred and bool((inside & np.isnan(D)).any())
+        h = np.where(candidates, D - box.values, -np.inf)
         if self.moving is not None:
             # Moving cubes only lower D: the points whose static h is not above the active one's cannot win.
             D_moving = self.moving_margin.on_lattice(self.moving, box.lo, box.hi, self.dq, t, D, where=h > h_active)

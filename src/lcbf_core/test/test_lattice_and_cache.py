@@ -23,7 +23,7 @@ def brute_force_candidates(x, P, T, b, dq, world, r, eps, span=40):
     V = 0.5 * np.einsum('pi,ij,pj->p', y, P, y)
     q = q[V < b]
     D = np.array([min(b, margin(world.centers - p, world.sizes / 2 + r).min()) - eps for p in q])
-    return {tuple(np.round(p / dq).astype(int)) for p in q[D > 0]}
+    return {tuple(np.round(p / dq).astype(int)): h for p, h in zip(q[D > 0], (D - V[V < b])[D > 0])}
 
 
 def sample_states(model, rng, n, scale):
@@ -46,11 +46,13 @@ def test_candidates_match_brute_force(fixture, request, random_world):
                                           span=25 if model.k == 3 else 60)
         filt.reset()
         out = filt.step(0.0, x, model.u_eq)
-        assert out.n_candidates == len(expected)
+        # The switch computes D only where a point can beat the best found: fewer candidates, the same argmax.
+        assert out.n_candidates <= len(expected)
         if expected:
-            assert tuple(np.round(out.q / 0.2).astype(int)) in expected
+            assert expected[tuple(np.round(out.q / 0.2).astype(int))] == pytest.approx(max(expected.values()),
+                                                                                      abs=1e-12)
         qs, _, _ = candidates(x, P, model.T, b, 0.2, world, 0.2, 1e-3)
-        assert {tuple(np.round(q / 0.2).astype(int)) for q in qs} == expected
+        assert {tuple(np.round(q / 0.2).astype(int)) for q in qs} == set(expected)
 
 
 def test_lattice_is_world_fixed(uav):
@@ -191,6 +193,28 @@ def test_a_lookup_past_its_deadline_computes_one_batch_lowest_order_first(random
     np.testing.assert_array_equal(full[done], D[done])
     idx = np.argwhere(np.ones(order.shape, bool))
     np.testing.assert_allclose(full.reshape(-1), cache.compute((idx + lo) * 0.2), atol=1e-12)
+
+
+def test_a_pruned_lookup_leaves_only_points_that_cannot_win(random_world):
+    """lookup(beat=..., greedy=True) computes the points in increasing order until none left can beat the best
+    D - order: every point it leaves nan is bounded by b - eps - order below the argmax over the full box, and
+    that argmax is among the computed ones; beat alone leaves exactly the points bounded below it."""
+    M = np.diag([1.1, 1.1, 1.2])
+    world = random_world(8, n=300, extent=15, size=2.0)
+    lo, hi = np.array([-6, -6, -6]), np.array([6, 6, 6])
+    order = np.random.default_rng(5).uniform(0, 2.0, size=(13, 13, 13))
+    full = DCache(world, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi)
+    h = np.where((order < 1.5) & (full > 0), full - order, -np.inf)
+    cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
+    D = cache.lookup(lo, hi, order, beat=-np.inf, greedy=True)
+    left = np.isnan(D)
+    assert 0 < left.sum() < left.size
+    np.testing.assert_allclose(D[~left], full[~left], atol=1e-12)      # batch sizes differ in the last bit
+    assert np.all(1.5 - 1e-3 - order[left & (order < 1.5)] <= h.max())
+    assert not np.isnan(D.flat[np.argmax(h)])
+    assert not cache.needed(D, order, -np.inf, greedy=True)[left].any()
+    beaten = DCache(world, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi, order, beat=1.0)
+    np.testing.assert_array_equal(np.isnan(beaten), (order >= 1.5) | (1.5 - 1e-3 - order < 1.0))
 
 
 def test_spatial_index_matches_brute_force(random_world):
