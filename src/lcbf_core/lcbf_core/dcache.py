@@ -15,6 +15,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from .margin import BoxMargin
 
@@ -52,6 +53,7 @@ class DCache:
         self.k = M.shape[0]
         self.lam = self.margin.lam              # cubes farther than reach have m >= b
         self.reach = float(np.sqrt(2.0 * self.b / self.lam))
+        self.lipschitz = float(np.sqrt(np.linalg.eigvalsh(M)[-1]))       # of sqrt(2 (D + eps)): bound()
         self.max_chunks = max_chunks
         self._chunks = OrderedDict()
         self._last = None             # ((lo, hi), D, no nan in D) of the last lookup: the box stays for ~10 steps
@@ -165,14 +167,15 @@ class DCache:
             self._chunks.move_to_end(key)
         return chunk
 
-    def lookup(self, lo, hi, order=None, deadline=None, beat=None, greedy=False):
+    def lookup(self, lo, hi, order=None, deadline=None, beat=None):
         """D on the lattice box lo..hi (inclusive), computing the points not cached yet.  Read-only: the same box
         asked again, with no map change between, gets the same array unless points are computed.
 
         order (an array of the box's shape): the points not cached are computed in increasing order.
-        beat (a float, with order): only the points that may be the argmax of D - order over D > 0, order < b and
-        beat it are needed (needed()); greedy: nor those that cannot beat the best D - order found so far, which
-        leaves that argmax exact (the switch of the filter, with order = V).  The others stay nan.
+        beat (a float, with order): only the points that may be the argmax of D - order over D > 0 and order < b,
+        and beat both `beat` and the best D - order found so far, are needed (needed(), with D bounded from the
+        computed points, bound()): that argmax is exact (the switch of the filter, with order = V).  The others
+        stay nan.
         deadline (time.perf_counter() s): BUDGET_BATCH points first whatever the time, then batches sized to half
         what the time left holds at the last one's cost per point (at most twice the last), none begun after
         the deadline; those left are nan, for a later lookup.  Without a deadline, needed points go in batches
@@ -194,11 +197,12 @@ class DCache:
                     D[in_box] = self._chunk(key)[in_chunk]
             D.flags.writeable = False
             self._last = box, D, not np.isnan(D).any()
-        todo = np.isnan(D)
+        todo, bound = np.isnan(D), None
         if np.count_nonzero(todo) > BATCH:
             # A cold box: the pruning pays.  A slab of new points as the box moves in flight goes in one call, as
             # each call costs more than its points, and leaves the box whole for the steps that follow.
-            todo &= self.needed(D, order, beat, greedy)
+            bound = self.bound(D)
+            todo &= self.needed(D, order, beat, bound)
         else:
             beat = None
         if not todo.any():
@@ -212,7 +216,10 @@ class DCache:
             began = time.perf_counter()
             D[tuple(part.T)] = self.compute((part + lo) * self.dq)
             now = time.perf_counter()
-            todo = np.isnan(D) & self.needed(D, order, beat, greedy)
+            if beat is not None:
+                # Each bound holds, so their min does: the points needed only shrink, batch after batch.
+                bound = np.minimum(bound, self.bound(D))
+            todo = np.isnan(D) & self.needed(D, order, beat, bound)
             if deadline is not None:
                 if now >= deadline:
                     break
@@ -228,18 +235,32 @@ class DCache:
         self._last = box, D, not np.isnan(D).any()
         return D
 
-    def needed(self, D, order, beat, greedy=False):
-        """The points of D (the box's, nan where not computed) that lookup(order=order, beat=beat, greedy=greedy)
-        needs: order < b and b - eps - order (D <= b - eps bounds D - order) at least beat and, greedy, the best
-        D - order over the computed points with D > 0 and order < b.  All of them when beat is None."""
+    def needed(self, D, order, beat, bound=None):
+        """The points of D (the box's, nan where not computed) that lookup(order=order, beat=beat) needs: order < b
+        and bound - order (default self.bound(D)) at least beat and the best D - order over the computed points
+        with D > 0 and order < b.  All of them when beat is None."""
         if beat is None:
             return np.ones(D.shape, bool)
+        bound = self.bound(D) if bound is None else bound
         inside = order < self.b
-        if greedy:
-            found = inside & (D > 0)                                     # nan > 0 is False
-            if found.any():
-                beat = max(beat, float((D - order)[found].max()))
-        return inside & (self.b - self.eps - order >= beat)
+        found = inside & (D > 0)                                         # nan > 0 is False
+        if found.any():
+            beat = max(beat, float((D - order)[found].max()))
+        return inside & (bound - order >= beat)
+
+    def bound(self, D):
+        """An upper bound of D at every point of the box D (nan where not computed), from the computed ones.
+
+        sqrt(2 m) is the M-distance from q to a grown cube (and for a wall |d| / sqrt((M^-1)_ii); for the closed
+        form (16) |p|_S with S <= diag M), so sqrt(2 (D + eps)) = sqrt(2 min(b, least m)) is sqrt(lambda_max(M))-
+        Lipschitz: D(q) <= 0.5 (sqrt(2 (D(q') + eps)) + L |q - q'|)^2 - eps, at q' the nearest computed point
+        (an exact distance transform of the lattice); b - eps where none is computed."""
+        known = ~np.isnan(D)
+        if not known.any():
+            return np.full(D.shape, self.b - self.eps)
+        dist, nearest = ndimage.distance_transform_edt(~known, return_indices=True)
+        G = np.sqrt(2.0 * np.maximum(D[tuple(nearest)] + self.eps, 0.0)) + self.lipschitz * self.dq * dist
+        return np.minimum(0.5 * G * G * (1.0 + 1e-12) - self.eps, self.b - self.eps)
 
     def at(self, index):
         """D at one lattice index (k,)."""

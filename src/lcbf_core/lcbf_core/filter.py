@@ -286,11 +286,11 @@ class LyapunovCBFFilter:
             D_active = self._active_D(t)[0]
             if D_active > 0:
                 h_active = D_active - self.lattice.V_at(x, self.active * self.dq)
-        # D only where a point can beat the active one and, without moving cubes (which lower D), the best found:
-        # D <= b - eps bounds h = D - V, so the argmax is exact and a cold step computes a fraction of the box.
+        # Without moving cubes (which lower D after the lookup), D only where a point can beat the active CBF and
+        # the best found: bounded from the points computed, the argmax is exact and a cold step computes a fraction
+        # of the box.  With them, the whole box, as the moving cubes' D is taken at the points that beat h_active.
         deadline = time.perf_counter() + self.step_budget if self.step_budget else None
-        greedy = self.moving is None
-        D = self.cache.lookup(box.lo, box.hi, box.values, deadline, beat=h_active, greedy=greedy)
+        D = self.cache.lookup(box.lo, box.hi, box.values, deadline, beat=h_active if self.moving is None else None)
         self.deferred = self.cache.left
         candidates = inside & (D > 0)                 # not the deferred or unneeded (nan) points
         self.n_candidates = int(np.count_nonzero(candidates))

@@ -196,9 +196,9 @@ def test_a_lookup_past_its_deadline_computes_one_batch_lowest_order_first(random
 
 
 def test_a_pruned_lookup_leaves_only_points_that_cannot_win(random_world):
-    """lookup(beat=..., greedy=True) computes the points in increasing order until none left can beat the best
-    D - order: every point it leaves nan is bounded by b - eps - order below the argmax over the full box, and
-    that argmax is among the computed ones; beat alone leaves exactly the points bounded below it."""
+    """lookup(beat=...) computes the points in increasing order until none left can beat the best D - order: every
+    point it leaves nan has D - order below the argmax over the full box (and its bound() too), and that argmax
+    is among the computed ones; a high beat leaves every point whose bound b - eps - order is below it."""
     M = np.diag([1.1, 1.1, 1.2])
     world = random_world(8, n=300, extent=15, size=2.0)
     lo, hi = np.array([-6, -6, -6]), np.array([6, 6, 6])
@@ -206,15 +206,36 @@ def test_a_pruned_lookup_leaves_only_points_that_cannot_win(random_world):
     full = DCache(world, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi)
     h = np.where((order < 1.5) & (full > 0), full - order, -np.inf)
     cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
-    D = cache.lookup(lo, hi, order, beat=-np.inf, greedy=True)
+    D = cache.lookup(lo, hi, order, beat=-np.inf)
     left = np.isnan(D)
     assert 0 < left.sum() < left.size
     np.testing.assert_allclose(D[~left], full[~left], atol=1e-12)      # batch sizes differ in the last bit
-    assert np.all(1.5 - 1e-3 - order[left & (order < 1.5)] <= h.max())
+    assert np.all(full[left & (order < 1.5)] - order[left & (order < 1.5)] <= h.max())
+    assert np.all(cache.bound(D)[left] >= full[left])
     assert not np.isnan(D.flat[np.argmax(h)])
-    assert not cache.needed(D, order, -np.inf, greedy=True)[left].any()
+    assert not cache.needed(D, order, -np.inf)[left].any()
     beaten = DCache(world, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi, order, beat=1.0)
-    np.testing.assert_array_equal(np.isnan(beaten), (order >= 1.5) | (1.5 - 1e-3 - order < 1.0))
+    assert not np.isnan(beaten[(order < 1.5) & (1.5 - 1e-3 - order >= 1.0)]).all()
+    assert np.isnan(beaten[(order >= 1.5) | (1.5 - 1e-3 - order < 1.0)]).all()
+
+
+@pytest.mark.parametrize('M', [np.diag([1.1, 1.1, 1.2]), np.array([[1.0, 0.4, 0.1], [0.4, 0.8, 0.2], [0.1, 0.2, 0.6]])],
+                         ids=['diagonal', 'coupled'])
+def test_the_bound_from_computed_points_is_above_d_everywhere(random_world, M):
+    """bound(): sqrt(2 (D + eps)) is sqrt(lambda_max)-Lipschitz, cubes and walls alike; from a few computed points it
+    bounds D (the full computation) at every point of the box, and is D itself at the computed ones."""
+    cubes = random_world(9, n=200, extent=8, size=1.5)
+    world = CubeWorld(cubes.centers, cubes.sizes, bounds=(np.full(3, -8.0), np.full(3, 8.0)), walls=True)
+    lo, hi = np.array([-10, -10, -10]), np.array([10, 10, 10])
+    full = DCache(world, M, 1.5, 1e-3, 0.2, 0.2).lookup(lo, hi)
+    cache = DCache(world, M, 1.5, 1e-3, 0.2, 0.2)
+    rng = np.random.default_rng(1)
+    for known in (0.001, 0.02, 0.3):
+        D = np.where(rng.uniform(size=full.shape) < known, full, np.nan)
+        bound = cache.bound(D)
+        assert np.all(bound >= full - 1e-12)
+        np.testing.assert_allclose(bound[~np.isnan(D)], full[~np.isnan(D)], atol=1e-9)
+    assert (cache.bound(D) < 1.5 - 1e-3).mean() > 0.2                      # it does prune
 
 
 def test_spatial_index_matches_brute_force(random_world):
