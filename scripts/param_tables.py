@@ -1,7 +1,7 @@
-"""The README's parameter tables from lcbf_core.params (the one declaration).
+"""The parameter reference's tables (docs/parameters.md) from lcbf_core.params (the one declaration).
 
 python scripts/param_tables.py            print them
-python scripts/param_tables.py README.md  rewrite them in place, between the params markers
+python scripts/param_tables.py docs/parameters.md  rewrite them in place, between the params markers
 """
 import sys
 

@@ -71,7 +71,7 @@ class LyapunovCBFFilter:
     estimate's (docs/safety.md).  moving_horizon: moving cubes (set_moving) are inflated by how far
     they go in this time (docs/moving.md).  step_budget (ms, 0: none): a switch spends about this long at most
     computing D(q) of points not cached (the lowest V(x - Tq) first); the others wait for later steps, and
-    meanwhile cannot be chosen, while the active q_j, whose h_j stays a valid CBF, is kept (README, Speed).
+    meanwhile cannot be chosen, while the active q_j, whose h_j stays a valid CBF, is kept (docs/speed.md).
     """
 
     def __init__(self, model, P, world, b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3,
