@@ -8,7 +8,6 @@ import pathlib
 import re
 import shlex
 import subprocess
-import sys
 
 import pytest
 import yaml
@@ -85,7 +84,8 @@ def check_names(page, command):
     programs, targets = executables(), make_targets()
     for i, word in enumerate(words):
         where = f'{page}: `{command.strip()}`'
-        if word == 'run' and i > 0 and words[i - 1] == 'ros2' and words[i + 1] in programs and '$' not in words[i + 2]:
+        if word == 'run' and i > 0 and words[i - 1] == 'ros2' and words[i + 1] in programs \
+                and '$' not in words[i + 2]:
             assert words[i + 2] in programs[words[i + 1]], f'{where}: {words[i + 1]} has no {words[i + 2]}'
             checked.append(words[i + 2])
         if word == 'make' and i + 1 < len(words) and not words[i + 1].startswith('-'):
@@ -127,8 +127,8 @@ def test_every_command_shown_names_what_exists():
     for page, code, marked in all_blocks('shell'):
         for line in command_lines(code):
             checked += check_names(page, line.replace('[', ' ').replace(']', ' ').replace('|', ' '))
-    for needed in ('map_server', 'safety_filter', 'tello_bridge', 'demo', '$CONFIG/uav3d_sim.yaml', 'std_srvs/srv/Trigger',
-                   '--config', 'start'):
+    for needed in ('map_server', 'safety_filter', 'tello_bridge', 'demo', '$CONFIG/uav3d_sim.yaml',
+                   'std_srvs/srv/Trigger', '--config', 'start'):
         assert needed in checked, f'no command shown checks {needed}'
 
 

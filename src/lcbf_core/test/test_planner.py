@@ -268,7 +268,7 @@ def test_no_progress_replans_around_the_place_then_reports_stuck():
     statuses = [(t, planner.command(x, t)) for t in np.arange(0.0, 12.0, 0.1)]
     replans = [t for t, cmd in statuses if cmd.replanned]
     assert replans[0] == 0.0 and len(replans) >= 3
-    assert replans[1] == pytest.approx(2.0, abs=0.11) and planner._avoid
+    assert replans[1] == pytest.approx(2.0, abs=0.11) and planner.progress.avoid
     assert statuses[-1][1].status == 'stuck'
     np.testing.assert_allclose(statuses[-1][1].u, planner.hold(x, x[[0, 4, 8]]))
     moving = NominalPlanner(uav, world, stall_time=2.0)
