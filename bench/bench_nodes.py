@@ -180,6 +180,10 @@ def main():
                np.median(idle_jitter) <= 1.0),
               (f'safety_filter CPU <= 30% (got {last["cpu"]:.1f}%)', last['cpu'] <= 30.0),
               (f'/cmd/safe at 100 +/- 5 Hz (got {last["rate"]:.1f})', 95 <= last['rate'] <= 105),
+              # The idle machine's bounds of make test's rate tests (which hold a loaded machine's, issue 26).
+              (f'/cmd/safe interval p99 <= 20 ms in every run (got '
+               f'{max(np.percentile(run["gaps"], 99) for run in runs):.1f})',
+               all(np.percentile(run['gaps'], 99) <= 20.0 for run in runs)),
               (f'every node exits 0 within 0.5 s of SIGINT (got {last["exit_s"]:.2f} s)',
                last['exit_s'] <= 0.5 and set(last['codes'].values()) == {0})]
     for i, run in enumerate(runs):

@@ -86,6 +86,9 @@ class SimRig:
         """Called while waiting to send the goal; True once the robot can fly it."""
         return True
 
+    def during(self, t):
+        """Called at every spin once the goal is sent, t s after it (faults a rig injects mid-flight)."""
+
     def clearance(self, world, model, x, radius, out_dir):
         """(clearance (N,) of the flight, collided) from the recorded states x (N, n)."""
         return world.distance(x[:, list(model.position_index)]) - radius, False
@@ -142,6 +145,8 @@ def _watch(rig, procs, model, world, goal, tolerance, out_dir, timeout, domain_i
                 goal_pub.publish(goal_msg)
                 last_goal = now
                 first_goal = first_goal or now
+            if first_goal is not None:
+                rig.during(now - first_goal)
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 raise RuntimeError(f'{dead[0]} exited with code {procs[dead[0]].returncode}; '

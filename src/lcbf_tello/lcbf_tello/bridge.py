@@ -4,8 +4,9 @@
   stick fractions, ENU) or cmd_vel (geometry_msgs/TwistStamped or Twist, m/s in map or base_link,
   turned into sticks by the model's gains; angular.z is ignored: the bridge never commands yaw);
   none fresher than cmd_timeout: rc 0 0 0 0 (the Tello's hover) and WARN.
-- odom from pose_source; tello/battery (sensor_msgs/BatteryState); link, height, time of flight
-  and temperature on /diagnostics.
+- odom from pose_source, stamped with the telemetry's estimated age (half the commands' median round
+  trip, plus half the poll period: the filter's delay compensation predicts over it); tello/battery
+  (sensor_msgs/BatteryState); link, telemetry age, height, time of flight and temperature on /diagnostics.
 - no state packet for link_timeout: link lost, ERROR, `command` resent every second.
 - battery below battery_land_threshold while flying: land.  keepalive every keepalive_period.
 - ~/takeoff, ~/land, ~/emergency (std_srvs/Trigger) wait on the link's worker thread, not the
@@ -21,6 +22,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
@@ -38,6 +40,8 @@ from .link import TelloLink
 from .sticks import rc_from_command
 
 VELOCITY_SIGMA = 0.05       # m/s: error of one velocity sample, integrated into the position
+POLL_PERIOD = 0.02          # s: how often the bridge looks for a new state packet
+AGE_LOGGED_CHANGE = 0.02    # s: the telemetry age is logged again when its estimate moves by more
 
 
 class TelloBridge(Node):
@@ -65,6 +69,7 @@ class TelloBridge(Node):
         self.telemetry = None
         self.pending_connect = None
         self.last_connect_try = -np.inf
+        self.age_logged = None
         self.odom_pub = self.create_publisher(Odometry, 'odom', STREAM)
         self.battery_pub = self.create_publisher(BatteryState, 'tello/battery', 10)
         self.diag = diagnostics.Reporter(self)
@@ -75,7 +80,7 @@ class TelloBridge(Node):
             self.create_subscription(PoseStamped, p['pose_topic'], self.on_external_pose, NEWEST)
         timers = MutuallyExclusiveCallbackGroup()
         self.create_timer(1.0 / p['rc_rate'], self.on_rc_timer, callback_group=timers)
-        self.create_timer(0.02, self.on_poll, callback_group=timers)
+        self.create_timer(POLL_PERIOD, self.on_poll, callback_group=timers)
         self.create_timer(p['keepalive_period'], self.on_keepalive, callback_group=timers)
         services = ReentrantCallbackGroup()
         for name in ('takeoff', 'land', 'emergency'):
@@ -166,8 +171,9 @@ class TelloBridge(Node):
         elif self.telemetry is not None:
             t = self.telemetry
             self.diag.report(diagnostics.OK, 'flying' if self.flying else 'connected', lambda: {
-                'link': 'ok', 'height_m': t.height_m, 'tof_m': t.tof_m, 'temperature_c': t.temperature_c,
-                'battery_pct': t.battery_pct, 'pose_source': self.params['pose_source']})
+                'link': 'ok', 'telemetry_age_ms': round(1e3 * self.telemetry_age()), 'height_m': t.height_m,
+                'tof_m': t.tof_m, 'temperature_c': t.temperature_c, 'battery_pct': t.battery_pct,
+                'pose_source': self.params['pose_source']})
 
     def notice_landing(self, t):
         """A Tello lands by itself (its 15 s timeout, low battery, the user): after a second of h = 0
@@ -189,6 +195,17 @@ class TelloBridge(Node):
         future.add_done_callback(done)
 
     # --- state --------------------------------------------------------------------------
+    def telemetry_age(self):
+        """How old a state packet is when the bridge publishes it (s): the link's one-way delay, half the
+        median command round trip (0 before the first), and on average half a poll period."""
+        round_trip = self.link.round_trip()
+        age = 0.5 * POLL_PERIOD + (0.0 if round_trip is None else 0.5 * round_trip)
+        if round_trip is not None and (self.age_logged is None or abs(age - self.age_logged) > AGE_LOGGED_CHANGE):
+            self.age_logged = age
+            self.get_logger().info(f'telemetry age {1e3 * age:.0f} ms (command round trip {1e3 * round_trip:.0f} '
+                                   f'ms): odom is stamped that much before it is published')
+        return age
+
     def publish_state(self, t, dt):
         origin = np.array(self.params['origin'], float)
         source = self.params['pose_source']
@@ -203,7 +220,7 @@ class TelloBridge(Node):
         self.position = position
         x = np.array([position[0], t.velocity_enu[0], position[1], t.velocity_enu[1], position[2],
                       t.velocity_enu[2]])
-        msg = state_to_odom(self.model, x, self.get_clock().now().to_msg())
+        msg = state_to_odom(self.model, x, (self.get_clock().now() - Duration(seconds=self.telemetry_age())).to_msg())
         cov = np.zeros(36)
         cov[0] = cov[7] = var_xy
         cov[14] = var_z

@@ -15,15 +15,18 @@ from lcbf_ros.processes import SUITE
 
 from .testhost import EmulatedTello
 
+RC_TIMEOUT = 0.5            # s: the emulator's hover after its last rc, when the demo takes the link down
+
 
 class TelloRig(demo.SimRig):
     nodes = tuple(node for node in SUITE if node[1] != 'sim_plant') + (('lcbf_tello', 'tello_bridge'),)
     title = 'tello_bridge and the emulator'
     clearance_from = 'emulator true position'
 
-    def __init__(self, link=None):
-        """link: (loss, delay s, jitter s) of a lossy link to the emulator (testhost.EmulatedTello)."""
-        self.emulator, self.link = None, link
+    def __init__(self, link=None, link_down=None):
+        """link: (loss, delay s, jitter s) of a lossy link to the emulator (testhost.EmulatedTello); link_down:
+        (at s, for s) after the goal, the link carries nothing (then the emulator hovers after RC_TIMEOUT)."""
+        self.emulator, self.link, self.link_down = None, link, link_down
         self.takeoff = self.client = None
 
     def start(self, config, out_dir, domain_id):
@@ -32,9 +35,11 @@ class TelloRig(demo.SimRig):
         self.track = os.path.join(out_dir, 'emulator_track.txt')
         if os.path.exists(self.track):
             os.remove(self.track)
+        timeout = [] if self.link_down is None else ['--rc-timeout', str(RC_TIMEOUT)]
         self.emulator = EmulatedTello(domain_id, os.path.join(out_dir, 'emulator.log'), '--start', *map(str, ground),
                                       '--track', self.track, '--constants',
-                                      *map(str, config['sim_plant']['model_constants']), link=self.link).start()
+                                      *map(str, config['sim_plant']['model_constants']), *timeout,
+                                      link=self.link).start()
         return {'tello_bridge': ['-p', f'tello_host:={self.emulator.address}', '-p', f'origin:={ground}']}
 
     def airborne(self, node, flight):
@@ -50,6 +55,11 @@ class TelloRig(demo.SimRig):
             raise RuntimeError(f'takeoff failed: {self.takeoff.result().message}')
         return True
 
+    def during(self, t):
+        if self.link_down is not None:
+            at, seconds = self.link_down
+            self.emulator.lossy.down = at <= t < at + seconds
+
     def clearance(self, world, model, x, radius, out_dir):
         truth = np.loadtxt(self.track, ndmin=2)
         airborne_track = truth[truth[:, 3] > 0.05, 1:]
@@ -62,12 +72,17 @@ class TelloRig(demo.SimRig):
 
 
 def main(argv=None):
-    """--link LOSS DELAY JITTER: the emulator behind a lossy link (a fraction lost, seconds each way); the
-    other options are lcbf_ros's demo's."""
+    """--link LOSS DELAY JITTER: the emulator behind a lossy link (a fraction lost, seconds each way);
+    --link-down AT SECONDS (with --link): that link down for SECONDS, AT s after the goal, the emulator then
+    hovering RC_TIMEOUT s after its last rc; the other options are lcbf_ros's demo's."""
     parser = argparse.ArgumentParser(add_help=False)
     parser.add_argument('--link', nargs=3, type=float, metavar=('LOSS', 'DELAY', 'JITTER'))
+    parser.add_argument('--link-down', nargs=2, type=float, metavar=('AT', 'SECONDS'))
     args, rest = parser.parse_known_args(argv)
-    return demo.main(rest, TelloRig(args.link), config='tello_hw.yaml', out='out/demo-tello', timeout=90.0)
+    if args.link_down is not None and args.link is None:
+        parser.error('--link-down needs --link')
+    return demo.main(rest, TelloRig(args.link, args.link_down), config='tello_hw.yaml', out='out/demo-tello',
+                     timeout=90.0)
 
 
 if __name__ == '__main__':

@@ -5,7 +5,9 @@ Commands on UDP 8889 of --bind: `command`, `takeoff`, `land`, `emergency`, `keep
 `error`); `ok`/`error` or the value in reply, from port 8889.  After `command`
 it sends state packets at 10 Hz in the real format to the sender's port 8890.  It flies the
 tello_translational model from the rc sticks, lands by itself after 15 s without a command (as the
-real one does), drains its battery while flying, and auto-lands below 10%.
+real one does), drains its battery while flying, and auto-lands below 10%.  With --rc-timeout S it
+centres the sticks (hovers) when no rc has come for S s while flying, and logs it; off by default: the
+SDK documents no such timeout, so a real Tello may keep its last sticks until the 15 s landing.
 
 --pad ID reports a mission pad under the take-off point.  Options for faults: --loss (drop that fraction
 of replies and state packets), --reply-delay, --drop-replies CMD (never answer CMD), --battery (start
@@ -28,7 +30,7 @@ from .telemetry import format_state
 
 class Emulator:
     def __init__(self, bind, start=(0.0, 0.0, 0.0), loss=0.0, reply_delay=0.0, drop_replies=(), battery=90.0,
-                 drain_per_min=2.0, log=None, seed=0, constants=(), track=None, pad=None):
+                 drain_per_min=2.0, log=None, seed=0, constants=(), track=None, pad=None, rc_timeout=0.0):
         self.model = models.from_constants('tello_translational', constants)
         self.x = self.model.equilibrium(np.array(start, float))
         self.ground_z = float(start[2])
@@ -41,6 +43,7 @@ class Emulator:
         self.rng = np.random.default_rng(seed)
         self.client = None
         self.last_command = time.monotonic()
+        self.rc_timeout, self.last_rc = float(rc_timeout), None      # the last rc since take-off, or None
         self.lock = threading.Lock()
         self.log = open(log, 'a', buffering=1) if log else None
         self.track = open(track, 'a', buffering=1) if track else None
@@ -74,6 +77,7 @@ class Emulator:
                 except ValueError:
                     return
                 self.u = command_from_rc(max(-100, min(100, a)), max(-100, min(100, b)), max(-100, min(100, c)))
+                self.last_rc = self.last_command
                 return
             if name in self.drop_replies:
                 return
@@ -83,7 +87,7 @@ class Emulator:
             elif name == 'takeoff':
                 answer = 'ok' if self.battery >= 10 else 'error'
                 if answer == 'ok' and not self.flying:
-                    self.flying = True
+                    self.flying, self.last_rc = True, None
                     self.x[4] = self.ground_z + 0.8      # the real one climbs to about 80 cm
             elif name in ('land', 'emergency'):
                 self.land()
@@ -111,6 +115,10 @@ class Emulator:
             self.x[4] = max(self.x[4], self.ground_z)
             self.battery = max(0.0, self.battery - self.drain * dt)
             self.motor_time += dt
+            if self.rc_timeout > 0 and self.last_rc is not None and time.monotonic() - self.last_rc > self.rc_timeout:
+                self.u, self.last_rc = np.zeros(3), None            # the sticks centred: hover
+                if self.log:
+                    self.log.write(f'{time.time():.6f} # rc timeout: hover\n')
             if time.monotonic() - self.last_command > 15.0 or self.battery < 10.0:
                 self.land()
 
@@ -172,9 +180,12 @@ def main(argv=None):
     p.add_argument('--log', help='file receiving every datagram')
     p.add_argument('--track', help='file receiving the true position (t x y z) at 10 Hz')
     p.add_argument('--pad', type=int, help='report mission pad PAD under the take-off point (SDK 3.0 fields)')
+    p.add_argument('--rc-timeout', type=float, default=0.0,
+                   help='hover when no rc came for this long while flying (s; 0: keep the last sticks)')
     args = p.parse_args(argv)
     emulator = Emulator(args.bind, args.start, args.loss, args.reply_delay, args.drop_replies, args.battery,
-                        args.drain, args.log, constants=args.constants, track=args.track, pad=args.pad)
+                        args.drain, args.log, constants=args.constants, track=args.track, pad=args.pad,
+                        rc_timeout=args.rc_timeout)
     print(f'tello_emulator: serving on {args.bind}:8889', flush=True)
     try:
         emulator.serve()

@@ -3,6 +3,7 @@ emulator across the 4 x 4 x 4 m room of Table I(c) (the demo-tello run); then wi
 lossy link, as the Tello's Wi-Fi."""
 import json
 import os
+import re
 import shutil
 import subprocess
 
@@ -31,8 +32,9 @@ def test_room_crossing_without_collision(tmp_path, node_env):
 
 def test_room_crossing_over_a_lossy_link_to_the_tello(tmp_path, node_env):
     """10% loss and 30 +/- 10 ms each way between the bridge and the emulator (lcbf_ros.lossy_link): the flight
-    arrives with no collision, the rc stream reaches the drone at about 90% of its 20 Hz, and the drone never
-    lands by itself (its 15 s watchdog)."""
+    arrives with no collision, the rc stream reaches the drone at about 90% of its 20 Hz, the drone never
+    lands by itself (its 15 s watchdog), and the telemetry age the bridge stamps odom with is the link's
+    one-way delay (half the commands' round trip) and half its poll period."""
     code = subprocess.run([executable('lcbf_tello', 'demo', node_env), '--link', '0.1', '0.03', '0.01'],
                           env=node_env, cwd=tmp_path, timeout=300).returncode
     out = tmp_path / 'out' / 'demo-tello'
@@ -45,4 +47,36 @@ def test_room_crossing_over_a_lossy_link_to_the_tello(tmp_path, node_env):
           f"rc at the drone {1 / flying.mean():.1f} Hz, largest gap {flying.max() * 1e3:.0f} ms")
     assert code == 0 and summary['reached_goal'] and not summary['collided']
     assert 15.0 <= 1 / flying.mean() <= 21.0 and flying.max() < 0.5
-    assert 'landed by itself' not in (out / 'tello_bridge.log').read_text()
+    bridge_log = (out / 'tello_bridge.log').read_text()
+    assert 'landed by itself' not in bridge_log
+    age = telemetry_age_ms(bridge_log)
+    print(f'telemetry age {age} ms')
+    assert 25 <= age <= 80                          # 30 ms each way, +/- 10, and 10 ms of the poll
+
+
+def telemetry_age_ms(bridge_log):
+    """The bridge's last logged estimate of the telemetry's age (ms)."""
+    return int(re.findall(r'telemetry age (\d+) ms', bridge_log)[-1])
+
+
+def test_the_tello_link_down_for_a_second_hovers_the_drone_and_the_flight_resumes(tmp_path, node_env):
+    """The lossy link to the emulator carries nothing for 1 s, 3 s into the flight: the emulator's own rc timeout
+    (0.5 s, an assumption: the SDK documents none) hovers the drone, the bridge reports the lost link once, and
+    once the link is back the flight resumes and arrives with no collision."""
+    code = subprocess.run([executable('lcbf_tello', 'demo', node_env), '--link', '0.1', '0.03', '0.01',
+                           '--link-down', '3', '1'], env=node_env, cwd=tmp_path, timeout=300).returncode
+    out = tmp_path / 'out' / 'demo-tello'
+    summary = json.loads((out / 'summary.json').read_text())
+    emulator_log, bridge_log = (out / 'emulator.log').read_text(), (out / 'tello_bridge.log').read_text()
+    track = np.loadtxt(out / 'emulator_track.txt', ndmin=2)
+    hover = float(next(line.split()[0] for line in emulator_log.splitlines() if 'rc timeout: hover' in line))
+    before = track[(track[:, 0] > hover - 0.5) & (track[:, 0] <= hover)]
+    after = track[(track[:, 0] > hover + 0.3) & (track[:, 0] <= hover + 0.5)]
+    speed = [np.linalg.norm(np.diff(part[[0, -1], 1:], axis=0)) / np.ptp(part[:, 0]) for part in (before, after)]
+    print(f"tello link down 1 s: {summary['time_to_goal_s']} s to the goal; the drone at {speed[0]:.2f} m/s before "
+          f"the emulator's hover, {speed[1]:.2f} m/s 0.3-0.5 s after; "
+          f"{bridge_log.count('link lost')} 'link lost' report(s)")
+    assert code == 0 and summary['reached_goal'] and not summary['collided']
+    assert emulator_log.count('rc timeout: hover') == 1
+    assert speed[1] < 0.7 * speed[0] + 0.02          # v decays as exp(-t / 0.5 s): 0.45x; held sticks: 1x
+    assert bridge_log.count('link lost') == 1
