@@ -41,9 +41,9 @@ from lcbf_ros.processes import (
 from lcbf_ros.qos import LATCHED, STREAM
 from lcbf_ros.safety_filter_node import STATE_FIELDS, STATUS_CODES
 
-# cmd/safe's rate (Hz) on a loaded machine (make test with two CPU hogs); the idle machine's 95-105 Hz and
-# p99 interval <= 20 ms are make bench's (bench/bench_nodes.py).
-LOADED_RATE = (80.0, 105.0)
+# cmd/safe's rate (Hz) on a loaded machine (make test with two CPU hogs: 82 Hz seen); the idle machine's
+# 95-105 Hz and p99 interval <= 20 ms are make bench's (bench/bench_nodes.py).
+LOADED_RATE = (70.0, 105.0)
 
 
 class Probe:
@@ -623,7 +623,9 @@ def test_killed_nodes_leave_no_shared_memory_behind(small_config, launch):
     before = shm_files()
     procs = launch(small_config, [('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter')])
     deadline = time.monotonic() + 20
-    while time.monotonic() < deadline and not glob.glob('/dev/shm/fastrtps_*_el'):
+    # Until a segment of theirs is there: another process's does not count (a loaded machine starts them late).
+    while time.monotonic() < deadline and not {os.path.basename(f) for f in glob.glob('/dev/shm/fastrtps_*_el')} \
+            - before:
         time.sleep(0.2)
     time.sleep(2.0)
     for p in procs.values():
