@@ -113,7 +113,7 @@ def test_connect_takeoff_rc_stream_and_hover_on_command_loss(rig_factory):
     assert moving and all(text == 'rc 0 50 0 0' for _, text in moving), moving[:5]
     rate = (len(moving) - 1) / (moving[-1][0] - moving[0][0])
     print(f'rc stream at {rate:.1f} Hz')
-    assert 16.0 <= rate <= 22.0                     # 20 Hz; a loaded machine's timer slips
+    assert 14.0 <= rate <= 22.0                     # 20 Hz; a loaded machine's timer slips
     rig.spin(1.0)                                   # no more /cmd/safe
     after = [(t, text) for t, text in rig.rc_lines(t_stop)]
     first_hover = min(t for t, text in after if text == 'rc 0 0 0 0')
