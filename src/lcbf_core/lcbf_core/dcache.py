@@ -56,7 +56,9 @@ class DCache:
         self.lipschitz = float(np.sqrt(np.linalg.eigvalsh(M)[-1]))       # of sqrt(2 (D + eps)): bound()
         self.max_chunks = max_chunks
         self._chunks = OrderedDict()
-        self._last = None             # ((lo, hi), D, no nan in D) of the last lookup: the box stays for ~10 steps
+        self._last = None             # ((lo, hi), D, no nan in D, bound(D) or None) of the last lookup: the box stays
+                                      # for ~10 steps at 100 Hz, ~100 at 1 kHz
+        self._at_last = None          # (index, chunk, place in it) of the last at()
         self._grown = None            # (world, its grown half-edges, their max): one attribute, one store
         self.points_computed = 0
         self.left = 0                 # needed points the last lookup's deadline left nan
@@ -181,9 +183,9 @@ class DCache:
         the deadline; those left are nan, for a later lookup.  Without a deadline, needed points go in batches
         of BUDGET_BATCH doubling, so that the best found prunes the rest.  When at most BATCH points are missing,
         all of them are needed.  self.left: how many needed points the deadline left."""
-        box, self.left = (tuple(lo), tuple(hi)), 0
+        box, self.left, bound = (tuple(lo), tuple(hi)), 0, None
         if self._last is not None and self._last[0] == box:
-            D, whole = self._last[1:]
+            D, whole, bound = self._last[1:]
             if whole:
                 return D
         else:
@@ -196,12 +198,15 @@ class DCache:
                 for key, in_chunk, in_box in pieces:
                     D[in_box] = self._chunk(key)[in_chunk]
             D.flags.writeable = False
-            self._last = box, D, not np.isnan(D).any()
-        todo, bound = np.isnan(D), None
-        if np.count_nonzero(todo) > BATCH:
+            self._last = box, D, not np.isnan(D).any(), None
+        todo = np.isnan(D)
+        if beat is not None and np.count_nonzero(todo) > BATCH:
             # A cold box: the pruning pays.  A slab of new points as the box moves in flight goes in one call, as
-            # each call costs more than its points, and leaves the box whole for the steps that follow.
-            bound = self.bound(D)
+            # each call costs more than its points, and leaves the box whole for the steps that follow.  The bound
+            # of the same D is kept for the steps that ask for the same box again (a distance transform a step).
+            if bound is None:
+                bound = self.bound(D)
+                self._last = self._last[:3] + (bound,)
             todo &= self.needed(D, order, beat, bound)
         else:
             beat = None
@@ -232,7 +237,7 @@ class DCache:
         for key, in_chunk, in_box in self._pieces(lo, hi):
             self._chunk(key)[in_chunk] = D[in_box]
         D.flags.writeable = False
-        self._last = box, D, not np.isnan(D).any()
+        self._last = box, D, not np.isnan(D).any(), bound if beat is not None else None
         return D
 
     def needed(self, D, order, beat, bound=None):
@@ -263,10 +268,17 @@ class DCache:
         return np.minimum(0.5 * G * G * (1.0 + 1e-12) - self.eps, self.b - self.eps)
 
     def at(self, index):
-        """D at one lattice index (k,)."""
-        index = [int(i) for i in index]
-        chunk = self._chunk(tuple(i // CHUNK for i in index))
-        local = tuple(i % CHUNK for i in index)
+        """D at one lattice index (k,).  The active q's, asked three times a step, is found once: the chunk
+        array and place of the last index asked are kept until the map changes (an evicted chunk's values
+        stay right for the same map)."""
+        key = tuple(index)
+        if self._at_last is not None and self._at_last[0] == key:
+            chunk, local = self._at_last[1:]
+        else:
+            index = [int(i) for i in index]
+            chunk = self._chunk(tuple(i // CHUNK for i in index))
+            local = tuple(i % CHUNK for i in index)
+            self._at_last = key, chunk, local
         if np.isnan(chunk[local]):
             chunk[local] = self.compute(np.array([index], float) * self.dq)[0]
         return float(chunk[local])
@@ -332,7 +344,7 @@ class DCache:
         forgotten.  An update prepared against another world than the one in use is prepared again."""
         if update.base is not self.world:
             update = self.prepare(update.world)
-        self.world, self._last = update.world, None
+        self.world, self._last, self._at_last = update.world, None, None
         if update.clear_all:
             self._chunks.clear()
         for key, (fresh, mask) in update.chunks.items():

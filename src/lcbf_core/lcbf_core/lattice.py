@@ -33,19 +33,25 @@ class Lattice:
         self.H = T.T @ P @ T
         self.H_inv = np.linalg.inv(self.H)
         self.TtP = T.T @ P
+        self.H_inv_diag = np.diag(self.H_inv).copy()
+        # The pairs of axes that H couples.  The decoupled models' H has off-diagonal terms of ~1e-16 of its
+        # diagonal (the Riccati solution's rounding): leaving those out of values changes V by as little.
+        scale = np.sqrt(np.outer(np.diag(self.H), np.diag(self.H)))
+        self.coupled = [(i, j) for i in range(self.k) for j in range(i + 1, self.k)
+                        if abs(self.H[i, j]) > 1e-12 * scale[i, j]]
 
     def box(self, x):
         """LatticeBox around the ellipsoid of x (n,), or None when r^2 <= 0 (outside every level set) or the
         position is too far out for the lattice."""
         q0 = self.H_inv @ (self.TtP @ x)
-        if not np.all(np.abs(q0) < self.dq * 2.0 ** 50):
+        if not np.abs(q0).max() < self.dq * 2.0 ** 50:
             return None                                  # beyond ~1e14 m a double cannot resolve the lattice
         y0 = x - self.T @ q0
         v0 = float(y0 @ self.P @ y0)                     # = c - d'H^-1 d, the min of 2 V(x - Tq) over q
         r2 = 2.0 * self.b - v0                           # (45)
         if not r2 > 0.0:
             return None
-        half = np.sqrt(r2 * np.diag(self.H_inv))
+        half = np.sqrt(r2 * self.H_inv_diag)
         lo = np.ceil((q0 - half) / self.dq).astype(int)
         hi = np.floor((q0 + half) / self.dq).astype(int)
         if np.any(hi < lo):
@@ -53,24 +59,17 @@ class Lattice:
         return LatticeBox(lo, hi, self.values(lo, hi, q0, v0))
 
     def values(self, lo, hi, q0, v0):
-        """V(x - Tq) = 0.5 v0 + 0.5 (q - q0)'H(q - q0), eq. (40) about q0, on the lattice lo..hi, by
-        broadcasting per axis."""
+        """V(x - Tq) = 0.5 v0 + 0.5 (q - q0)'H(q - q0), eq. (40) about q0, on the lattice lo..hi: one term per
+        axis and one per coupled pair of axes, broadcast onto the box."""
         k = self.k
         axes = [np.arange(lo[i], hi[i] + 1) * self.dq - q0[i] for i in range(k)]
-
-        def along(i, *dims):        # reshape a 1-D or 2-D term onto the k-D lattice axes `dims`
+        V = 0.5 * v0 + 0.5 * self.H[0, 0] * axes[0] ** 2
+        for i in range(1, k):
+            V = np.add.outer(V, 0.5 * self.H[i, i] * axes[i] ** 2)
+        for i, j in self.coupled:
             shape = [1] * k
-            for dim in dims:
-                shape[dim] = len(axes[dim])
-            return i.reshape(shape)
-
-        V = 0.5 * v0
-        for i in range(k):
-            V = V + along(0.5 * self.H[i, i] * axes[i] ** 2, i)
-        for i in range(k):
-            for j in range(i + 1, k):
-                if self.H[i, j] != 0.0:              # 0 for uncoupled axes (every model here)
-                    V = V + along(self.H[i, j] * np.multiply.outer(axes[i], axes[j]), i, j)
+            shape[i], shape[j] = len(axes[i]), len(axes[j])
+            V = V + (self.H[i, j] * np.multiply.outer(axes[i], axes[j])).reshape(shape)
         return V
 
     def V_at(self, x, q):

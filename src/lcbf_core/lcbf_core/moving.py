@@ -207,7 +207,8 @@ class MovingMargin:
         of one term per axis, so it is worked out on the axes and summed by broadcasting; otherwise point by
         point (__call__), at the points `where` (a mask of the box; default all) only."""
         D = np.array(below, float)
-        if moving is None or not len(moving):
+        known = D[~np.isnan(D)]                        # nan: not computed (not a candidate), stays nan
+        if moving is None or not len(moving) or not known.size:
             return D
         if not self.margin.is_diagonal:
             mask = np.ones(D.shape, bool) if where is None else where
@@ -215,7 +216,7 @@ class MovingMargin:
             D[mask] = self(moving, q, t, D[mask], with_rate=False)[0]
             return D
         centres, half = moving.at(t), self._grown_half(moving)
-        near = self._near(centres, half, np.asarray(lo) * dq, np.asarray(hi) * dq, float(D.max()))
+        near = self._near(centres, half, np.asarray(lo) * dq, np.asarray(hi) * dq, float(known.max()))
         if not near.any():
             return D
         centres, half, k = centres[near], half[near], len(lo)

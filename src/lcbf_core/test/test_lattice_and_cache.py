@@ -71,6 +71,22 @@ def test_lattice_is_world_fixed(uav):
     assert part.values.shape != box.values.shape or not np.allclose(part.values, box.values, atol=1e-3)
 
 
+@pytest.mark.parametrize('coupled', [False, True])
+def test_box_values_are_v_at_each_point(uav, coupled):
+    """The box's V by broadcasting, eq. (40) about q0, equals V(x - Tq) (10) point by point, for the uav's P
+    (whose ~1e-16 off-diagonal terms of H are left out) and for one whose position block couples the axes."""
+    model, P = uav
+    if coupled:
+        A = np.random.default_rng(3).normal(size=(model.n, model.n))
+        P = P + 0.3 * A @ A.T
+    lattice = Lattice(P, model.T, 1.5, 0.2)
+    assert len(lattice.coupled) == (3 if coupled else 0)
+    x = model.equilibrium([0.05, 0.3, -0.1]) + 0.02 * np.arange(model.n)
+    box = lattice.box(x)
+    slow = [lattice.V_at(x, (box.lo + np.array(i)) * 0.2) for i in np.ndindex(*box.values.shape)]
+    np.testing.assert_allclose(box.values, np.reshape(slow, box.values.shape), rtol=1e-12, atol=1e-12)
+
+
 def test_cache_equals_uncached_computation(uav, random_world):
     model, P = uav
     M = clf.schur_complement(P, model.T)

@@ -146,6 +146,12 @@ def test_D_on_the_lattice_box_is_brute_force_at_every_point(M, k):
     where = rng.uniform(size=below.shape) < 0.5                    # the points the switch needs, for a coupled M
     D = mm.on_lattice(cubes, lo, hi, dq, t, below, where=where)
     np.testing.assert_allclose(D[where], expected[where], rtol=0, atol=1e-12)
+    # Points a step_budget left uncomputed (nan) stay nan and do not hide the cubes from the others.
+    partial = np.where(rng.uniform(size=below.shape) < 0.3, np.nan, below)
+    known = ~np.isnan(partial)
+    D = mm.on_lattice(cubes, lo, hi, dq, t, partial, where=known)
+    assert np.isnan(D[~known]).all()
+    np.testing.assert_allclose(D[known], expected[known], rtol=0, atol=1e-12)
     assert mm.on_lattice(None, lo, hi, dq, t, below) is not below and np.array_equal(
         mm.on_lattice(None, lo, hi, dq, t, below), below)
 
