@@ -1,8 +1,8 @@
 """Benchmark of the node suite over DDS (make bench): latency, timer jitter, CPU.
 
 The four installed executables fly config/uav3d_sim.yaml toward its goal as separate processes,
-beside bench/relay_node.py, the cheapest possible /odom -> stamped-command node (the baseline
-in the same run).  A probe measures, for 20 s:
+beside bench/relay_node.py, the cheapest possible /odom -> stamped-command node with the filter's
+entities (the baseline in the same run).  A probe measures, for 20 s:
   - /odom -> /cmd/safe latency: receipt time minus the stamp of the state the command came from;
   - the safety_filter timer's period jitter (p99 of |interval - 10 ms| over its last 1000 ticks, from
     its /diagnostics; only reports whose 10 s window lies wholly after the warm-up count), in the
@@ -11,7 +11,8 @@ in the same run).  A probe measures, for 20 s:
   - the interval between /cmd/safe receipts at the probe (p50, p99, max; the relay's beside it);
   - at the end, the time from SIGINT to the exit of the last of the four nodes.
 The suite runs --runs times in a row (default 5); in every run the latency p50 and p99 and the filter's CPU
-must be within 1.3x the relay's (bench/relay_node.py: the same two 100 Hz streams in, the same messages out).
+must be within 1.3x the relay's (bench/relay_node.py: the same subscriptions and publications, the same
+messages out, its command read by as many readers).
 Targets: latency p99 <= 5 ms, jitter p99 <= 1 ms on the idle machine, safety_filter CPU <= 30%, exits
 within 0.5 s.
 """
@@ -55,6 +56,8 @@ class Probe:
         self.jitter = []
         for topic in self.lat:
             self.node.create_subscription(Vector3Stamped, topic, self.on_cmd(topic), STREAM)
+        # /cmd/safe has two readers, sim_plant and this probe; a write costs per reader, so the relay's has two.
+        self.node.create_subscription(Vector3Stamped, '/bench/relay', lambda msg: None, STREAM)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 50)
         self.goal = self.node.create_publisher(PoseStamped, '/goal_pose', STREAM)
 

@@ -1,19 +1,24 @@
-"""Baseline for bench_nodes: the cheapest node with safety_filter's streams, turning /odom into a stamped command.
+"""Baseline for bench_nodes: the cheapest node with safety_filter's subscriptions and publications, turning /odom
+into a stamped command.
 
-It reads /odom and /cmd/nominal as safety_filter does (best effort, depth 1), ticks a timer at 100 Hz, and
-for each /odom publishes a Vector3Stamped with the same stamp on /bench/relay and a JointState of as many
-fields as safety_filter/state on /bench/relay_state: so the latency and CPU it costs are rclpy and DDS
-alone for the same messages, measured in the same run as the filter (and spun by the same loop as every
-node of the suite).
+It subscribes to what safety_filter does (/odom and /cmd/nominal best effort, depth 1; map/obstacles latched;
+map/moving), ticks a timer at 100 Hz, and for each /odom publishes a Vector3Stamped with the same stamp on
+/bench/relay and a JointState of as many fields as safety_filter/state on /bench/relay_state; every 10th a
+one-marker MarkerArray (safety_filter/level_set's rate) and every 100th a DiagnosticArray (/diagnostics', 1 Hz).
+So the latency and CPU it costs are rclpy and DDS alone for the same entities and the same messages, measured
+in the same run as the filter (and spun by the same loop as every node of the suite): an executor's wait
+costs in proportion to the entities it waits on.
 """
 import sys
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker, MarkerArray
 
-from lcbf_ros.qos import NEWEST, STREAM
+from lcbf_ros.qos import LATCHED, NEWEST, STREAM
 from lcbf_ros.safety_filter_node import STATE_FIELDS
 from lcbf_ros.spin import spin_node
 
@@ -22,7 +27,9 @@ def relay_node():
     node = rclpy.create_node('bench_relay')
     pub = node.create_publisher(Vector3Stamped, '/bench/relay', STREAM)
     state_pub = node.create_publisher(JointState, '/bench/relay_state', STREAM)
-    latest = {}
+    marker_pub = node.create_publisher(MarkerArray, '/bench/relay_level_set', STREAM)
+    diag_pub = node.create_publisher(DiagnosticArray, '/bench/relay_diagnostics', 10)
+    latest, count = {}, [0]
 
     def relay(msg):
         out = Vector3Stamped()
@@ -33,9 +40,16 @@ def relay_node():
         state.name = STATE_FIELDS
         state.position = [0.0] * len(STATE_FIELDS)
         state_pub.publish(state)
+        count[0] += 1
+        if count[0] % 10 == 0:
+            marker_pub.publish(MarkerArray(markers=[Marker()]))
+        if count[0] % 100 == 0:
+            diag_pub.publish(DiagnosticArray(status=[DiagnosticStatus(name='bench_relay')]))
 
     node.create_subscription(Odometry, '/odom', relay, NEWEST)
     node.create_subscription(Vector3Stamped, '/cmd/nominal', lambda m: latest.update(nominal=m), NEWEST)
+    node.create_subscription(MarkerArray, '/map/obstacles', lambda m: latest.update(map=m), LATCHED, raw=True)
+    node.create_subscription(MarkerArray, '/map/moving', lambda m: latest.update(moving=m), STREAM)
     node.create_timer(0.01, lambda: None)
     return node
 

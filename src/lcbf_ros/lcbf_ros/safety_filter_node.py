@@ -19,6 +19,7 @@ the state it was computed from.  Ages are measured on the node's clock (use_sim_
   core's cache invalidation, so a big map never holds up the commands.
 """
 import collections
+import math
 import time
 
 import numpy as np
@@ -38,6 +39,7 @@ from .qos import LATCHED, NEWEST, STREAM
 from .spin import spin_node
 
 MAX_PREDICTION = 0.5      # (s) the oldest odom stamp the delay compensation predicts from
+FILL_AFTER = 1.5          # (periods) without odom before the timer sends from the last state
 MOVING_STALE = 1.0        # (s) moving cubes older than this are flown on with a warning (map/moving is at 10 Hz)
 STATE_FIELDS = ['h', 'q_x', 'q_y', 'q_z', 'status_code', 'solve_time_ms', 'du_norm', 'n_candidates', 'deferred']
 STATUS_CODES = {'ok': 0, 'fallback_infeasible': 1, 'fallback_outside': 2, 'invalid_input': 3,
@@ -124,17 +126,19 @@ class SafetyFilterNode(Node):
         """A command for every period in which no odom came: the rate holds when odom stops.  It waits on odom's
         arrival, not on the last command: one that sent whenever no command had gone out since its last tick
         could tick just before each odom, send from the state of the period before and leave the fresh one under
-        the half-period limit, locked in phase with odom."""
+        the half-period limit, locked in phase with odom.  Nor does it fill for an odom a little late (sim_plant's
+        timer, the DDS below it): that odom would find the timer's command from the state before just sent, and
+        wait for the next tick; so the timer sends once FILL_AFTER periods passed without odom."""
         self.ticks += 1
         self.tick_times.append(time.monotonic())
-        if self.x_time is None or self.now() - self.x_time >= self.period:
+        if self.x_time is None or self.now() - self.x_time >= FILL_AFTER * self.period:
             self.publish()
 
     def publish(self):
         ready = self.maps.take()
         if ready is not None:
             self.use_map(*ready)
-        clock = self.get_clock().now()
+        self.clock_now = clock = self.get_clock().now()
         now, self.now_stamp = clock.nanoseconds * 1e-9, clock.to_msg()
         self.last_publish = now
         stamp = self.now_stamp
@@ -179,18 +183,19 @@ class SafetyFilterNode(Node):
         """nominal: the fresh nominal Command, whose frame and yaw rate the command keeps."""
         self.cmd_pub.publish(u, stamp, self.yaw, nominal is not None and nominal.body_frame,
                              0.0 if nominal is None else nominal.yaw_rate)
-        q = np.full(3, np.nan) if out is None else np.r_[out.q, np.full(3 - len(out.q), 0.0)]
-        du = float(np.linalg.norm(u - u_nom)) if u_nom is not None else float('nan')
+        q = [math.nan] * 3 if out is None else [*map(float, out.q), *[0.0] * (3 - len(out.q))]
+        du = math.sqrt(float((u - u_nom) @ (u - u_nom))) if u_nom is not None else math.nan
         state = JointState()
         state.header.stamp = self.now_stamp
         state.name = STATE_FIELDS
-        state.position = [float('nan') if out is None else out.h, *map(float, q), float(STATUS_CODES[status]),
+        state.position = [math.nan if out is None else out.h, *q, float(STATUS_CODES[status]),
                           solve_ms, du, float(0 if out is None else out.n_candidates),
                           float(0 if out is None else out.deferred)]
         self.state_pub.publish(state)
         h = state.position[0]
         self.diag.report(level, message, lambda: {'status': status, 'h': h, 'state_age_s': state_age_s,
-                                                  'timer_jitter_p99_ms': self.timer_jitter_p99_ms()})
+                                                  'timer_jitter_p99_ms': self.timer_jitter_p99_ms()},
+                         now=self.clock_now)
 
     def on_shutdown(self):
         self.maps.stop()

@@ -66,3 +66,22 @@ def test_odom_at_90_hz_gets_a_command_each_from_the_newest_state_and_no_bursts(n
     newest = [odom[odom <= t].max() for t in times]
     assert 88 <= len(sent) <= 101 and np.diff(times).min() >= 0.0025
     assert all(x_time == n for (_, x_time), n in zip(sent, newest))
+
+
+def test_an_odom_a_little_late_gets_its_command_and_the_timer_sends_none_from_the_state_before(node):
+    """Odom every 10 ms, every 5th 4 ms late, ticks 1 ms after each odom's time: the tick in a late odom's gap
+    sends nothing (a command from the state before, which the fresh odom would find just sent and wait behind),
+    so every command is an odom's own, one per odom."""
+    clock, sent = [0.0], []
+    node.now = lambda: clock[0]
+
+    def record():
+        sent.append((clock[0], node.x_time))
+        node.last_publish = clock[0]
+    node.publish = record
+    events = sorted([(i * 0.01 + (0.004 if i % 5 == 2 else 0.0), 'odom') for i in range(100)] +
+                    [(0.001 + i * 0.01, 'tick') for i in range(100)])
+    for t, what in events:
+        clock[0] = t
+        node.on_odom(Odometry()) if what == 'odom' else node.on_timer()
+    assert len(sent) == 100 and all(t == x_time for t, x_time in sent), [s for s in sent if s[0] != s[1]][:3]
