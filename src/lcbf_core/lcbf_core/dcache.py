@@ -27,7 +27,8 @@ CLEAR_ALL_ABOVE = 4096
 BATCH = 512             # points per compute() call in prepare(): (points x near cubes) arrays stay small
 DENSE_PAIRS = 32768     # (point, cube) pairs under which every point takes every cube near its batch
 NEAREST = 8             # else each point takes its NEAREST cubes, and its own ball only if one beyond can matter
-BUDGET_BATCH = 64       # the first batch of a lookup with a deadline: 0.1-0.6 ms (solid cubes to a dense voxel map)
+MIN_BATCH = 16          # the least batch of a pruned lookup after the first
+BUDGET_BATCH = 32       # the first batch of a pruned or deadline lookup: 0.05-0.6 ms (solid cubes to a dense voxel map)
 
 
 @dataclass
@@ -180,8 +181,9 @@ class DCache:
         stay nan.
         deadline (time.perf_counter() s): BUDGET_BATCH points first whatever the time, then batches sized to half
         what the time left holds at the last one's cost per point (at most twice the last), none begun after
-        the deadline; those left are nan, for a later lookup.  Without a deadline, needed points go in batches
-        of BUDGET_BATCH doubling, so that the best found prunes the rest.  When at most BATCH points are missing,
+        the deadline; those left are nan, for a later lookup.  Pruned, needed points go in batches of BUDGET_BATCH,
+        then as many as twice the pruning's time holds (at least MIN_BATCH, at most twice the last), so that the
+        best found prunes the rest.  When at most BATCH points are missing,
         all of them are needed.  self.left: how many needed points the deadline left."""
         box, self.left, bound = (tuple(lo), tuple(hi)), 0, None
         if self._last is not None and self._last[0] == box:
@@ -221,18 +223,24 @@ class DCache:
             began = time.perf_counter()
             D[tuple(part.T)] = self.compute((part + lo) * self.dq)
             now = time.perf_counter()
-            if beat is not None:
-                # Each bound holds, so their min does: the points needed only shrink, batch after batch.
-                bound = np.minimum(bound, self.bound(D))
             todo = np.isnan(D) & self.needed(D, order, beat, bound)
+            if beat is not None and todo.any():
+                # Each bound holds, so their min does: the points needed only shrink, batch after batch.  Often the
+                # best h found leaves none under the old bound, and the new one (a distance transform) is not needed.
+                bound = np.minimum(bound, self.bound(D))
+                todo &= self.needed(D, order, beat, bound)
+            per_point = max(now - began, 1e-9) / len(part)
+            # The next batch: at most twice this one (the cost per point grows with the batch: more cubes near a
+            # larger box); when pruning, points for about twice the time the pruning took (a dense voxel map's
+            # point costs ~20 us, a distance transform ~150: a batch beyond what the best found leaves is waste).
+            size = 2 * len(part)
+            if beat is not None:
+                size = max(MIN_BATCH, min(size, int(2.0 * (time.perf_counter() - now) / per_point)))
             if deadline is not None:
                 if now >= deadline:
                     break
-                # The next batch: half what the time left holds at this batch's cost per point, and at most
-                # twice this one (the cost per point grows with the batch: more cubes near a larger box).
-                size = max(1, min(2 * len(part), int(0.5 * (deadline - now) * len(part) / max(now - began, 1e-9))))
-            else:
-                size = 2 * len(part)
+                # and half what the time left holds at this batch's cost per point.
+                size = max(1, min(size, int(0.5 * (deadline - now) / per_point)))
         self.left = int(np.count_nonzero(todo))
         for key, in_chunk, in_box in self._pieces(lo, hi):
             self._chunk(key)[in_chunk] = D[in_box]
