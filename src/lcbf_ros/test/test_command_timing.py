@@ -18,17 +18,24 @@ def node(domain_id):
     rclpy.try_shutdown(context=ctx)
 
 
+def scripted(node):
+    """The node on a clock of our own ([seconds]), its publish recording (time, the state's time) in a list
+    with the node's bookkeeping but no filter step."""
+    clock, sent = [0.0], []
+    node.now = lambda: clock[0]
+
+    def record():
+        sent.append((clock[0], node.x_time))
+        node.last_publish = clock[0]
+    node.publish = record
+    return clock, sent
+
+
 def test_each_command_comes_from_the_newest_odom_and_the_timer_only_fills_a_silent_period(node):
     """Ticks 0.1 ms before each odom (the phase that locked the old timer onto the state of the period
     before): every odom but the first (0.1 ms after the first tick's, before any odom) gets its command, and
     the timer sends no other.  Then odom stops: the timer keeps 100 Hz."""
-    clock, sent = [0.0], []
-    node.now = lambda: clock[0]
-
-    def record():                  # the node's bookkeeping, without a filter step
-        sent.append((clock[0], node.x_time))
-        node.last_publish = clock[0]
-    node.publish = record
+    clock, sent = scripted(node)
     for i in range(100):
         clock[0] = i * 0.01 - 1e-4
         node.on_timer()
@@ -50,13 +57,7 @@ def test_odom_at_90_hz_gets_a_command_each_from_the_newest_state_and_no_bursts(n
     """Odom every 11 ms, ticks every 10 ms: commands come at about odom's rate, each from the newest state then
     (a fill only after a whole period without odom), never two within a quarter period (the rate stays at or
     under 100 Hz, as the two-suite and lossy-link tests hold it)."""
-    clock, sent = [0.0], []
-    node.now = lambda: clock[0]
-
-    def record():
-        sent.append((clock[0], node.x_time))
-        node.last_publish = clock[0]
-    node.publish = record
+    clock, sent = scripted(node)
     events = sorted([(i * 0.011, 'odom') for i in range(91)] + [(0.0005 + i * 0.01, 'tick') for i in range(100)])
     for t, what in events:
         clock[0] = t
@@ -72,13 +73,7 @@ def test_an_odom_a_little_late_gets_its_command_and_the_timer_sends_none_from_th
     """Odom every 10 ms, every 5th 4 ms late, ticks 1 ms after each odom's time: the tick in a late odom's gap
     sends nothing (a command from the state before, which the fresh odom would find just sent and wait behind),
     so every command is an odom's own, one per odom."""
-    clock, sent = [0.0], []
-    node.now = lambda: clock[0]
-
-    def record():
-        sent.append((clock[0], node.x_time))
-        node.last_publish = clock[0]
-    node.publish = record
+    clock, sent = scripted(node)
     events = sorted([(i * 0.01 + (0.004 if i % 5 == 2 else 0.0), 'odom') for i in range(100)] +
                     [(0.001 + i * 0.01, 'tick') for i in range(100)])
     for t, what in events:
