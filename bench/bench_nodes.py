@@ -5,8 +5,9 @@ beside bench/relay_node.py, the cheapest possible /odom -> stamped-command node 
 entities (the baseline in the same run).  A probe measures, for 20 s:
   - /odom -> /cmd/safe latency: receipt time minus the stamp of the state the command came from;
   - the safety_filter timer's period jitter (p99 of |interval - 10 ms| over its last 1000 ticks, from
-    its /diagnostics; only reports whose 10 s window lies wholly after the warm-up count), in the
-    suite and again with safety_filter and map_server alone (the idle machine of the target);
+    its /diagnostics; only reports whose 10 s window lies wholly after the warm-up count), with
+    safety_filter and map_server alone (no odom: the timer sends every command; in the suite every odom
+    restarts it, so it does not tick);
   - the CPU of safety_filter and of the relay, from /proc/<pid>/stat, in % of one core;
   - the interval between /cmd/safe receipts at the probe (p50, p99, max; the relay's beside it);
   - at the end, the time from SIGINT to the exit of the last of the four nodes.
@@ -109,7 +110,7 @@ def suite_run(config, logs, env, goal):
         probe.spin(WINDOW)
         elapsed = time.monotonic() - t1
         cpu = {name: 100 * (cpu_seconds(procs[name].pid) - c) / elapsed for name, c in cpu0.items()}
-        lat, jitter = probe.lat, probe.jitter_after_warmup()
+        lat = probe.lat
         gaps = {topic: np.diff(t) * 1e3 for topic, t in probe.received.items()}
     finally:
         probe.close()
@@ -121,7 +122,7 @@ def suite_run(config, logs, env, goal):
     g, gr = gaps['/cmd/safe'], gaps['/bench/relay']
     return {'p50': np.percentile(f, 50), 'p99': np.percentile(f, 99), 'r50': np.percentile(r, 50),
             'r99': np.percentile(r, 99), 'cpu': cpu['safety_filter'], 'cpu_relay': cpu['relay'],
-            'rate': len(f) / elapsed, 'elapsed': elapsed, 'jitter': jitter, 'gaps': g, 'gaps_relay': gr,
+            'rate': len(f) / elapsed, 'elapsed': elapsed, 'gaps': g, 'gaps_relay': gr,
             'gap_max': g.max(), 'exit_s': exit_s, 'codes': codes}
 
 
@@ -136,8 +137,6 @@ def print_table(run, idle_jitter):
           f'{np.percentile(gr, 50):12.2f} | {np.percentile(gr, 99):12.2f} | '
           f'{np.percentile(g, 50) / np.percentile(gr, 50):9.2f} |')
     print(f'| timer jitter, filter alone (ms)          |      - | {np.median(idle_jitter):6.3f} | '
-          f'{"-":>12} | {"-":>12} | {"-":>9} |')
-    print(f'| timer jitter, in the full suite (ms)     |      - | {np.median(run["jitter"]):6.3f} | '
           f'{"-":>12} | {"-":>12} | {"-":>9} |')
     print(f'| CPU, % of one core (filter vs relay)     | {run["cpu"]:6.1f} |      - | '
           f'{run["cpu_relay"]:12.1f} | {"-":>12} | {run["cpu"] / max(run["cpu_relay"], 0.1):9.2f} |')

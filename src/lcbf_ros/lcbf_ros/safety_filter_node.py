@@ -4,9 +4,9 @@ Commands are the model's inputs on cmd/nominal -> cmd/safe (Vector3Stamped), or 
 velocity set-points on cmd_vel_nominal -> cmd_vel (TwistStamped or Twist; lcbf_ros.commands).
 A command goes out as soon as a fresh odom arrives (at most one per half
 switch period), so the state-to-command latency is one filter step; a timer
-at switch_period sends one only when a whole period passed with no odom at all,
-so the command keeps its rate when odom slows or stops, and never comes from
-an older state than the newest received.  Every command carries the stamp of
+at switch_period, restarted by every odom, sends one only when odom is more
+than FILL_AFTER periods late, so the command keeps its rate when odom slows or
+stops, and never comes from an older state than the newest received.  Every command carries the stamp of
 the state it was computed from.  Ages are measured on the node's clock (use_sim_time works).
 
 - no map yet: hover (the equilibrium input), diagnostic WARN;
@@ -61,8 +61,9 @@ class SafetyFilterNode(Node):
         self.yaw = 0.0
         self.nominal = self.u_nom_time = None
         self.last_publish = -np.inf
-        self.ticks = 0
-        self.tick_times = collections.deque(maxlen=1001)     # for the timer's period jitter
+        self.published = 0
+        self.last_tick = None
+        self.tick_intervals = collections.deque(maxlen=1000)     # for the timer's period jitter
         stamped = self.params['enable_stamped_cmd_vel']
         self.cmd_pub = commands.CommandPublisher(self, self.model, 'safe', stamped)
         self.state_pub = self.create_publisher(JointState, 'safety_filter/state', STREAM)
@@ -75,7 +76,7 @@ class SafetyFilterNode(Node):
         self.create_subscription(MarkerArray, 'map/obstacles', self.maps.submit, LATCHED, raw=True)
         subscribe_moving(self, self.model.k, self.throttle)
         self.period = self.params['switch_period']
-        self.create_timer(self.period, self.on_timer)
+        self.timer = self.create_timer(self.period, self.on_timer)
 
     def prepare_map(self, world, changed, pause):
         """On the map worker's thread: D(q) of the new map near its changes and around the robot."""
@@ -116,6 +117,8 @@ class SafetyFilterNode(Node):
         if self.model.velocity_commands:          # only a Twist in base_link needs it
             self.yaw = yaw_of(msg)
         self.x_time, self.x_stamp = self.now(), msg.header.stamp
+        self.timer.reset()          # while odom flows the timer does not wake the node (~0.2 ms a wake)
+        self.last_tick = None
         if self.x_time - self.last_publish >= 0.5 * self.period:
             self.publish()
 
@@ -128,9 +131,12 @@ class SafetyFilterNode(Node):
         could tick just before each odom, send from the state of the period before and leave the fresh one under
         the half-period limit, locked in phase with odom.  Nor does it fill for an odom a little late (sim_plant's
         timer, the DDS below it): that odom would find the timer's command from the state before just sent, and
-        wait for the next tick; so the timer sends once FILL_AFTER periods passed without odom."""
-        self.ticks += 1
-        self.tick_times.append(time.monotonic())
+        wait for the next tick; so the timer sends once FILL_AFTER periods passed without odom.  Every odom
+        restarts it, so it ticks one period after the last odom, then every period."""
+        tick = time.monotonic()
+        if self.last_tick is not None:
+            self.tick_intervals.append(tick - self.last_tick)
+        self.last_tick = tick
         if self.x_time is None or self.now() - self.x_time >= FILL_AFTER * self.period:
             self.publish()
 
@@ -164,7 +170,8 @@ class SafetyFilterNode(Node):
         level = LEVELS[out.status] if nominal_fresh else max(LEVELS[out.status], diagnostics.WARN)
         self.send(out.u, self.x_stamp, out.status, level, message, out, u_nom, solve_ms,
                   self.nominal if nominal_fresh else None)
-        if self.ticks % 10 == 0:
+        self.published += 1
+        if self.published % 10 == 0:
             self.publish_level_set(out)
 
     def measured_at(self, now):
@@ -201,10 +208,11 @@ class SafetyFilterNode(Node):
         self.maps.stop()
 
     def timer_jitter_p99_ms(self):
-        """p99 of |timer interval - switch_period| over the last 1000 ticks (ms)."""
-        if len(self.tick_times) < 3:
+        """p99 of |timer interval - switch_period| over the last 1000 intervals between ticks with no odom
+        between them (ms): the timer's own jitter, measured while it is what sends."""
+        if len(self.tick_intervals) < 2:
             return float('nan')
-        return float(np.percentile(np.abs(np.diff(self.tick_times) - self.period), 99) * 1e3)
+        return float(np.percentile(np.abs(np.array(self.tick_intervals) - self.period), 99) * 1e3)
 
     def publish_level_set(self, out):
         """The active CBF's safe set in position space, 0.5 (p - q)'M(p - q) <= D(q), drawn as the

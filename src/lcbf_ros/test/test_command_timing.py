@@ -1,4 +1,6 @@
 """When safety_filter sends: its callbacks driven by a scripted clock, the publish recorded."""
+import time
+
 import numpy as np
 import pytest
 import rclpy
@@ -80,3 +82,12 @@ def test_an_odom_a_little_late_gets_its_command_and_the_timer_sends_none_from_th
         clock[0] = t
         node.on_odom(Odometry()) if what == 'odom' else node.on_timer()
     assert len(sent) == 100 and all(t == x_time for t, x_time in sent), [s for s in sent if s[0] != s[1]][:3]
+
+
+def test_each_odom_restarts_the_timer(node):
+    """While odom flows the timer does not tick: an odom 8 ms into a 10 ms period pushes the next tick a
+    whole period on (a no-op tick costs the node ~0.2 ms, ~2% of a core at 100 Hz)."""
+    scripted(node)
+    time.sleep(0.8 * node.period)
+    node.on_odom(Odometry())
+    assert node.timer.time_until_next_call() * 1e-9 > 0.9 * node.period
