@@ -17,5 +17,5 @@ setup(
     description='Lyapunov-based CBF safety filter core (no ROS import).',
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={'console_scripts': ['lcbf-sim = lcbf_core.cli:main']},
+    entry_points={'console_scripts': ['lcbf-sim = lcbf_core.cli:main', 'lcbf-check = lcbf_core.certify:main']},
 )

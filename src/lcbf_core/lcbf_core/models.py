@@ -38,8 +38,10 @@ class Model:
     bang_bang(axis, sign, rng): the planner's nominal input for a move along +-axis.
     body(x) -> RigidBody and state(RigidBody) -> x: the state's pose and motion, exact both ways.
     f_box(lo, hi) -> (lo, hi) and g_box(lo, hi) -> (lo, hi): sound enclosures of f(x) and g(x) over the state
-    box [lo, hi] (interval arithmetic, interval.py), for reachable sets (reach.py); optional: without them no
-    collision can be proven unavoidable.
+    box [lo, hi] (interval arithmetic, interval.py), for reachable sets (reach.py) and the certificate of b
+    (certify.py); optional: without them no collision can be proven unavoidable and no b certified.
+    blocks: ((state indices, input indices), ...), subsystems whose drift and input rows depend only on their
+    own states and inputs (the uav10's three axes, say); empty: one block, the whole model.
     """
 
     name: str
@@ -58,6 +60,7 @@ class Model:
     velocity_commands: bool = False
     f_box: Callable = None
     g_box: Callable = None
+    blocks: Tuple = ()
 
     @property
     def n(self) -> int:
@@ -225,6 +228,7 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
         u_max=np.array([tilt, tilt, thrust[2]]),
         u_eq=np.array([0.0, 0.0, thrust[1]]),
         bang_bang=bang_bang, body=body, state=state, f_box=f_box, g_box=g_box,
+        blocks=(((0, 1, 2, 3), (0,)), ((4, 5, 6, 7), (1,)), ((8, 9), (2,))),      # the axes of (24)
         params={'k0': k0, 'k1': k1, 'n0': n0, 'kT': kT, 'gravity': gravity,
                 'tilt_max_deg': tilt_max_deg},
     )
@@ -282,6 +286,7 @@ def _velocity_tracking(name, gains, taus, u_max, params, velocity_commands=False
         u_min=-u_max, u_max=u_max,
         u_eq=np.zeros(3),
         bang_bang=bang_bang, body=body, state=state, f_box=f_box, g_box=g_box,
+        blocks=(((0, 1), (0,)), ((2, 3), (1,)), ((4, 5), (2,))),
         params=params,
         velocity_commands=velocity_commands,
     )

@@ -1,0 +1,224 @@
+"""Certificate of the level bound b, eq. (9): F(b) < 0, by branch and bound as section II.B of the paper asks.
+
+With V(x) = 0.5 x'Px (x the deviation from hover), b is certified when every state of the shell
+eps b <= V(x) <= b has an input u in the box with
+
+    dV/dx (f(x) + g(x) u) <= -beta V(x)                       (8), with beta(V) = beta V.
+
+Boxes cover the ellipsoid V <= b.  On a box, two inputs held over the whole box, the one that decreases V
+most at the box's centre (a corner of the input box, the decrease being linear in u) and the LQR law's
+there, u_eq - R^-1 g' P x clipped to the box (near the surface where the best corner flips, the corner's
+decrease is first order in the box's size, the law's second), and for each a sound upper bound of the
+decrease over the whole box (interval arithmetic on the model's own f_box and g_box, interval.py): at or
+below -beta V for either the box is proven; if its centre itself has no such input, b is refuted with the centre as the counter-example;
+else the box is split in two across its widest side (relative to the ellipsoid's extent).  Boxes wholly
+outside the ellipsoid or inside the core V < eps b are dropped (V is convex: its tangent plane at the
+centre bounds it below on the box, and the same plane plus the quadratic term's largest value above).
+
+The core: for a model whose f is linear in x and g constant (velocity_setpoint, tello_translational, the
+uav10's vertical axis), the shell implies the core (at s x, 0 < s < 1, the input u_eq + s (u - u_eq) is in the
+box and every term scales by s^2), so the certificate covers all of 0 < V <= b; for the others (uav10's tilt
+axes, planar_two_rotor) the core, a ball of sqrt(eps) of the ellipsoid's size, is left to the
+linearisation, where the LQR law decreases V.
+
+A model's independent blocks (its axes, Model.blocks) are certified one at a time when P does not couple
+them: V and its decrease are sums over the blocks, so (9) on every block's own ellipsoid V_B <= b holds if
+and only if it holds on the whole (a state with one block alone non-zero is in both).
+"""
+import argparse
+import heapq
+import itertools
+import sys
+import time
+from typing import NamedTuple, Optional
+
+import numpy as np
+
+from . import interval
+
+BETA = 0.01         # (1/s) the decrease asked for: dV/dt <= -BETA V
+CORE = 1e-4         # eps: the core V < eps b is left out of the boxes (see the module's docstring)
+MAX_BOXES = 200_000
+
+
+class Certificate(NamedTuple):
+    verdict: str                    # 'certified', 'refuted' or 'undecided'
+    b: float
+    beta: float
+    boxes: int                      # boxes examined, over all blocks
+    seconds: float
+    counterexample: Optional[np.ndarray] = None   # (n,) a state with V <= b and no input meeting (8)
+    decrease: Optional[float] = None              # min over u of dV/dt + beta V there (> 0)
+
+
+def blocks(model, P):
+    """The model's blocks as (state indices, input indices), or the whole model as one when P couples them."""
+    if not model.blocks:
+        return [(tuple(range(model.n)), tuple(range(model.m)))]
+    inside = np.zeros_like(P, dtype=bool)
+    for states, _ in model.blocks:
+        inside[np.ix_(states, states)] = True
+    if np.max(np.abs(P[~inside]), initial=0.0) > 1e-12 * np.max(np.abs(P)):
+        return [(tuple(range(model.n)), tuple(range(model.m)))]
+    return [(tuple(s), tuple(i)) for s, i in model.blocks]
+
+
+class _Block:
+    """One block's V_B, its point decrease and its box bound."""
+
+    def __init__(self, model, P, states, inputs, R_inv):
+        self.model, self.S, self.I = model, list(states), list(inputs)
+        self.P = P[np.ix_(self.S, self.S)]
+        self.R_inv = R_inv[np.ix_(self.I, self.I)]
+        self.absP = np.abs(self.P)
+        self.u_min, self.u_max = model.u_min[self.I], model.u_max[self.I]
+
+    def full(self, x_block):
+        x = np.zeros(self.model.n)
+        x[self.S] = x_block
+        return x
+
+    def V(self, x):
+        return 0.5 * x @ self.P @ x
+
+    def inputs_at(self, x):
+        """At x: the input of the box that decreases V_B most, that decrease (dV_B/dt), and the LQR law's input."""
+        full = self.full(x)
+        grad = self.P @ x
+        G = self.model.g(full)[np.ix_(self.S, self.I)]
+        lg = grad @ G
+        u = np.where(lg > 0, self.u_min, self.u_max)
+        law = np.clip(self.model.u_eq[self.I] - self.R_inv @ lg, self.u_min, self.u_max)
+        return u, float(grad @ (self.model.f(full)[self.S] + G @ u)), law
+
+    def V_range(self, c, half):
+        """Bounds of V_B over the box c +- half (V convex: the tangent plane below, plane + quadratic above)."""
+        Vc, slope = self.V(c), np.abs(self.P @ c) @ half
+        return Vc - slope, Vc + slope + 0.5 * half @ self.absP @ half
+
+    def decrease_bound(self, lo, hi, u):
+        """A sound upper bound of dV_B/dt = (P x)'(f(x) + g(x) u) over x in [lo, hi], u fixed."""
+        flo, fhi = self.model.f_box(self.full(lo), self.full(hi))
+        glo, ghi = self.model.g_box(self.full(lo), self.full(hi))
+        dlo, dhi = interval.matvec(glo[np.ix_(self.S, self.I)], ghi[np.ix_(self.S, self.I)], u, u)
+        Flo, Fhi = flo[self.S] + dlo, fhi[self.S] + dhi
+        gradlo, gradhi = interval.linear(self.P, lo, hi)
+        with np.errstate(invalid='ignore'):                  # inf * 0 (tan near pi/2): nan, never proven
+            bound = float(interval.times(gradlo, gradhi, Flo, Fhi)[1].sum())
+        return bound if bound == bound else np.inf
+
+
+def _certify_block(block, b, beta, core, budget):
+    """('certified' | 'refuted' | 'undecided', boxes, counter-example of the block or None, its decrease)."""
+    extent = np.sqrt(2 * b * np.diag(np.linalg.inv(block.P)))     # the ellipsoid's bounding box
+    order = itertools.count()
+    heap = [(0.0, next(order), np.zeros_like(extent), extent)]
+    boxes = 0
+    while heap:
+        if boxes >= budget:
+            return 'undecided', boxes, None, None
+        _, _, c, half = heapq.heappop(heap)
+        boxes += 1
+        V_lo, V_hi = block.V_range(c, half)
+        if V_lo > b or V_hi < core * b:
+            continue
+        u, at_centre, law = block.inputs_at(c)
+        Vc = block.V(c)
+        if core * b <= Vc <= b and at_centre + beta * Vc > 0:
+            return 'refuted', boxes, c, at_centre + beta * Vc
+        bound = min(block.decrease_bound(c - half, c + half, u),
+                    block.decrease_bound(c - half, c + half, law)) + beta * min(V_hi, b)
+        if bound <= 0:
+            continue
+        axis = int(np.argmax(half / extent))
+        half = half.copy()
+        half[axis] /= 2
+        for sign in (-1, 1):
+            child = c.copy()
+            child[axis] += sign * half[axis]
+            heapq.heappush(heap, (-bound, next(order), child, half))
+    return 'certified', boxes, None, None
+
+
+def certify(model, P, b, R=None, beta=BETA, core=CORE, budget=MAX_BOXES) -> Certificate:
+    """The verdict of (9) at b for V = 0.5 x'Px, block by block (R: the LQR's input weight, for its law's
+    input; identity if None); budget: boxes per block before 'undecided'."""
+    if model.f_box is None or model.g_box is None:
+        raise ValueError(f'{model.name} has no f_box/g_box: b cannot be certified')
+    P = np.asarray(P, float)
+    R_inv = np.linalg.inv(np.eye(model.m) if R is None else np.asarray(R, float))
+    t0 = time.perf_counter()
+    total, verdict = 0, 'certified'
+    for states, inputs in blocks(model, P):
+        block = _Block(model, P, states, inputs, R_inv)
+        result, boxes, x, decrease = _certify_block(block, float(b), beta, core, budget)
+        total += boxes
+        if result == 'refuted':
+            return Certificate('refuted', b, beta, total, time.perf_counter() - t0, block.full(x), decrease)
+        if result == 'undecided':
+            verdict = 'undecided'
+    return Certificate(verdict, b, beta, total, time.perf_counter() - t0)
+
+
+def largest_b(model, P, b_max, R=None, beta=BETA, core=CORE, budget=MAX_BOXES, steps=8):
+    """The largest b in (0, b_max] certified, by bisection (steps halvings), and its Certificate; (0.0, None)
+    if none of the b tried was."""
+    lo, best = 0.0, None
+    hi = float(b_max)
+    cert = certify(model, P, hi, R, beta, core, budget)
+    if cert.verdict == 'certified':
+        return hi, cert
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        cert = certify(model, P, mid, R, beta, core, budget)
+        if cert.verdict == 'certified':
+            lo, best = mid, cert
+        else:
+            hi = mid
+    return lo, best
+
+
+EXIT = {'certified': 0, 'refuted': 1, 'undecided': 2}
+BAD_CONFIG = 3
+
+
+def describe(model, cert):
+    """The verdict in a line, and for a refuted b the counter-example state by name."""
+    line = (f'{model.name}: b = {cert.b:g}: {cert.verdict} (dV/dt <= -{cert.beta:g} V on {CORE:g} b <= V <= b; '
+            f'{cert.boxes} boxes, {cert.seconds:.1f} s)')
+    if cert.verdict == 'refuted':
+        state = ', '.join(f'{name} {v:.4g}' for name, v in zip(model.state_names, cert.counterexample))
+        line += (f'\n  at x = [{state}] no input in the box gives dV/dt <= -beta V '
+                 f'(min over the box of dV/dt + beta V = {cert.decrease:.4g})')
+    return line
+
+
+def main(argv=None):
+    """lcbf-check: certify the safety_filter section's b, eq. (9), for each parameter file."""
+    from .factory import model_and_clf
+    from .params import ConfigError, load_config
+    parser = argparse.ArgumentParser(prog='lcbf-check', description=main.__doc__.split(': ', 1)[1])
+    parser.add_argument('--config', nargs='+', required=True, help='ROS 2 parameter file(s)')
+    parser.add_argument('--beta', type=float, default=BETA, help='the decrease asked for, dV/dt <= -beta V (1/s)')
+    parser.add_argument('--budget', type=int, default=MAX_BOXES, help='boxes per block before "undecided"')
+    parser.add_argument('--largest', action='store_true', help='also the largest certified b up to the given one')
+    args = parser.parse_args(argv)
+    code = 0
+    for path in args.config:
+        try:
+            section = load_config(path)['safety_filter']
+            model, P, R = model_and_clf(section)
+        except (ConfigError, ValueError) as e:
+            print(f'lcbf-check: error: {e}', file=sys.stderr)
+            return BAD_CONFIG
+        cert = certify(model, P, section['b'], R, args.beta, budget=args.budget)
+        print(f'{path}: safety_filter: {describe(model, cert)}')
+        if args.largest and cert.verdict != 'certified':
+            b, best = largest_b(model, P, section['b'], R, args.beta, budget=args.budget)
+            print(f'  largest certified b: {b:g}' + (f' ({best.seconds:.1f} s)' if best else ''))
+        code = max(code, EXIT[cert.verdict])
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,106 @@
+"""The certificate of b, eq. (9): its bounds against dense sampling, its verdicts, and lcbf-check's exit codes."""
+import os
+
+import numpy as np
+import pytest
+
+from lcbf_core import certify, clf, models
+from lcbf_core.factory import model_and_clf
+from lcbf_core.params import load_config
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', '..', '..', 'config')
+
+
+def shipped(name):
+    section = load_config(os.path.join(CONFIG, f'{name}.yaml'))['safety_filter']
+    return (*model_and_clf(section), section['b'])
+
+
+def min_decrease(model, P, x, samples=2000, seed=0):
+    """min over inputs drawn densely from the box (its corners included) of dV/dt at x: the slow reference."""
+    rng = np.random.default_rng(seed)
+    U = rng.uniform(model.u_min, model.u_max, (samples, model.m))
+    corners = np.array(np.meshgrid(*zip(model.u_min, model.u_max))).reshape(model.m, -1).T
+    grad = P @ x
+    return min(grad @ model.dynamics(x, u) for u in np.vstack([U, corners]))
+
+
+@pytest.mark.parametrize('name', models.names())
+def test_the_decrease_bound_holds_at_every_sampled_state_of_its_box(name):
+    """Every model's box bound of dV/dt (f_box, g_box, interval products) is above dV/dt at 300 states of
+    each of 30 random boxes, for a corner input and an interior one."""
+    model = models.get(name)
+    P = clf.lqr(model)
+    rng = np.random.default_rng(1)
+    for states, inputs in certify.blocks(model, P):
+        block = certify._Block(model, P, states, inputs, np.eye(model.m))
+        for _ in range(30):
+            c = rng.normal(0.0, 0.5, len(states))
+            half = rng.uniform(0.01, 0.4, len(states))
+            for u in (block.u_max, 0.5 * (block.u_min + block.u_max) + 0.1 * (block.u_max - block.u_min)):
+                bound = block.decrease_bound(c - half, c + half, u)
+                X = rng.uniform(c - half, c + half, (300, len(states)))
+                for x in X:
+                    full = block.full(x)
+                    G = model.g(full)[np.ix_(block.S, block.I)]
+                    assert (block.P @ x) @ (model.f(full)[block.S] + G @ u) <= bound + 1e-9
+
+
+@pytest.mark.parametrize('config', ['tello_hw', 'velocity_sim'])
+def test_the_linear_models_shipped_b_is_certified_and_holds_at_sampled_states_core_included(config):
+    model, P, R, b = shipped(config)
+    cert = certify.certify(model, P, b, R)
+    assert cert.verdict == 'certified' and cert.seconds < 30
+    rng = np.random.default_rng(2)
+    L = np.linalg.cholesky(P)
+    for scale in (1.0, 1e-3):                  # the shell, and the core the scaling argument covers
+        z = rng.normal(size=(300, model.n))
+        z *= rng.uniform(size=(300, 1)) ** (1 / model.n) / np.linalg.norm(z, axis=1, keepdims=True)
+        for x in np.linalg.solve(L.T, np.sqrt(2 * b * scale) * z.T).T:
+            assert min_decrease(model, P, x, samples=50) <= -cert.beta * 0.5 * x @ P @ x + 1e-12
+
+
+def test_the_uav_shipped_b_is_refuted_by_a_state_that_really_has_no_decreasing_input():
+    """Table I's b 1.5 with Q = R = I: the counter-example is in the level set and no input of the box,
+    densely sampled, decreases V there at all (beta 0: (9) itself fails)."""
+    model, P, R, b = shipped('uav3d_sim')
+    cert = certify.certify(model, P, b, R, beta=0.0)
+    assert cert.verdict == 'refuted' and cert.decrease > 0
+    x = cert.counterexample
+    assert 0.5 * x @ P @ x <= b
+    assert min_decrease(model, P, x) > 0
+    assert min_decrease(model, P, x) == pytest.approx(cert.decrease, rel=1e-6)     # the corner is the minimiser
+
+
+def test_a_budget_too_small_is_undecided_and_a_coupled_P_is_one_block():
+    model, P, R, b = shipped('velocity_sim')
+    assert certify.certify(model, P, b, R, budget=5).verdict == 'undecided'
+    assert len(certify.blocks(model, P)) == 3
+    coupled = P + 0.01 * np.ones_like(P)
+    assert certify.blocks(model, coupled) == [(tuple(range(model.n)), tuple(range(model.m)))]
+
+
+def test_the_largest_certified_b_is_below_a_refuted_one():
+    model, P, R, _ = shipped('uav3d_sim')
+    b, cert = certify.largest_b(models.uav10(), clf.lqr(models.uav10()), 0.1, np.eye(3), budget=2000, steps=3)
+    assert b == 0.0 and cert is None                   # nothing in (0, 0.1] proven within 2 000 boxes
+    model, P, R, b_shipped = shipped('tello_hw')
+    b, cert = certify.largest_b(model, P, b_shipped, R)
+    assert b == b_shipped and cert.verdict == 'certified'
+
+
+@pytest.mark.parametrize('config, code', [('tello_hw', 0), ('uav3d_sim', 1)])
+def test_lcbf_check_exit_codes(config, code, capsys):
+    assert certify.main(['--config', os.path.join(CONFIG, f'{config}.yaml')]) == code
+    out = capsys.readouterr().out
+    assert ('certified' if code == 0 else 'refuted') in out
+    if code == 1:
+        assert 'thx' in out                            # the counter-example, by state name
+
+
+def test_lcbf_check_undecided_and_bad_config(tmp_path, capsys):
+    assert certify.main(['--config', os.path.join(CONFIG, 'velocity_sim.yaml'), '--budget', '5']) == 2
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text('safety_filter:\n  ros__parameters:\n    b: -1.0\n')
+    assert certify.main(['--config', str(bad)]) == certify.BAD_CONFIG
+    assert 'error' in capsys.readouterr().err
