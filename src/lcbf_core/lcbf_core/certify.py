@@ -10,7 +10,13 @@ most at the box's centre (a corner of the input box, the decrease being linear i
 there, u_eq - R^-1 g' P x clipped to the box (near the surface where the best corner flips, the corner's
 decrease is first order in the box's size, the law's second), and for each a sound upper bound of the
 decrease over the whole box (interval arithmetic on the model's own f_box and g_box, interval.py): at or
-below -beta V for either the box is proven; if its centre itself has no such input, b is refuted with the centre as the counter-example;
+below -beta V for either the box is proven.  For a model with a constant g and its drift split into an exact
+linear part and a remainder (Model.linear_split), a box where the LQR law u_eq - K x stays inside the input
+box is proven from the closed loop itself: there dV/dt + beta V = -0.5 x'Wx + (P x)'r(x) with
+W = -(P (A - G K) + (A - G K)'P) - beta P, the concave quadratic bounded by its tangent plane (or, for W
+positive definite, by lambda_min(W) |x|^2) and the remainder r by interval arithmetic: the region where the
+law is unsaturated costs a few boxes, not the (1/size)^n that interval bounds first order in the box's size
+would need there; if its centre itself has no such input, b is refuted with the centre as the counter-example;
 else the box is split in two across its widest side (relative to the ellipsoid's extent).  Boxes wholly
 outside the ellipsoid or inside the core V < eps b are dropped (V is convex: its tangent plane at the
 centre bounds it below on the box, and the same plane plus the quadratic term's largest value above).
@@ -66,12 +72,42 @@ def blocks(model, P):
 class _Block:
     """One block's V_B, its point decrease and its box bound."""
 
-    def __init__(self, model, P, states, inputs, R_inv):
+    def __init__(self, model, P, states, inputs, R_inv, beta=BETA):
         self.model, self.S, self.I = model, list(states), list(inputs)
         self.P = P[np.ix_(self.S, self.S)]
         self.R_inv = R_inv[np.ix_(self.I, self.I)]
         self.absP = np.abs(self.P)
         self.u_min, self.u_max = model.u_min[self.I], model.u_max[self.I]
+        self.law = None
+        if model.linear_split is not None:
+            A, self.remainder_box = model.linear_split
+            G = model.g(np.zeros(model.n))[np.ix_(self.S, self.I)]
+            K = self.R_inv @ G.T @ self.P                     # the law's gain, u = u_eq - K x
+            closed = A[np.ix_(self.S, self.S)] - G @ K
+            W = -(self.P @ closed + closed.T @ self.P) - beta * self.P
+            lam = np.linalg.eigvalsh(W)[0]
+            if lam >= 0:                  # else -0.5 x'Wx is not concave: no bound from the law
+                self.law = K, W, lam
+
+    def law_bound(self, c, half):
+        """A sound upper bound of dV_B/dt + beta V_B under the LQR law over the box c +- half, or None where
+        the law leaves the input box somewhere in it (or the model gives no linear split, or W is indefinite)."""
+        if self.law is None:
+            return None
+        K, W, lam = self.law
+        ulo, uhi = interval.linear(-K, c - half, c + half)
+        u_eq = self.model.u_eq[self.I]
+        if np.any(u_eq + ulo < self.u_min) or np.any(u_eq + uhi > self.u_max):
+            return None
+        quadratic = -0.5 * c @ W @ c + np.abs(W @ c) @ half           # concave: below its tangent plane
+        if lam > 0:
+            nearest = np.maximum(np.abs(c) - half, 0.0)                # |x| >= |nearest| on the box
+            quadratic = min(quadratic, -0.5 * lam * nearest @ nearest)
+        rlo, rhi = self.remainder_box(self.full(c - half), self.full(c + half))
+        gradlo, gradhi = interval.linear(self.P, c - half, c + half)
+        with np.errstate(invalid='ignore'):
+            rest = float(interval.times(gradlo, gradhi, rlo[self.S], rhi[self.S])[1].sum())
+        return quadratic + (rest if rest == rest else np.inf)
 
     def full(self, x_block):
         x = np.zeros(self.model.n)
@@ -126,6 +162,9 @@ def _certify_block(block, b, beta, core, budget):
         Vc = block.V(c)
         if core * b <= Vc <= b and at_centre + beta * Vc > 0:
             return 'refuted', boxes, c, at_centre + beta * Vc
+        proven = block.law_bound(c, half)
+        if proven is not None and proven <= 0:
+            continue
         bound = min(block.decrease_bound(c - half, c + half, u),
                     block.decrease_bound(c - half, c + half, law)) + beta * min(V_hi, b)
         if bound <= 0:
@@ -150,7 +189,7 @@ def certify(model, P, b, R=None, beta=BETA, core=CORE, budget=MAX_BOXES) -> Cert
     t0 = time.perf_counter()
     total, verdict = 0, 'certified'
     for states, inputs in blocks(model, P):
-        block = _Block(model, P, states, inputs, R_inv)
+        block = _Block(model, P, states, inputs, R_inv, beta)
         result, boxes, x, decrease = _certify_block(block, float(b), beta, core, budget)
         total += boxes
         if result == 'refuted':

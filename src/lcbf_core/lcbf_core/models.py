@@ -42,6 +42,9 @@ class Model:
     (certify.py); optional: without them no collision can be proven unavoidable and no b certified.
     blocks: ((state indices, input indices), ...), subsystems whose drift and input rows depend only on their
     own states and inputs (the uav10's three axes, say); empty: one block, the whole model.
+    linear_split: (A, remainder_box) for a model with a constant g: f(x) = f(0) + A x + r(x) with A exact and
+    remainder_box(lo, hi) an enclosure of r over the box; it lets the certificate of b prove the LQR law's
+    region at once (certify.py); optional.
     """
 
     name: str
@@ -61,6 +64,7 @@ class Model:
     f_box: Callable = None
     g_box: Callable = None
     blocks: Tuple = ()
+    linear_split: Tuple = None
 
     @property
     def n(self) -> int:
@@ -196,6 +200,16 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
     def g_box(lo, hi):
         return g_matrix, g_matrix
 
+    A = linear_part.copy()
+    A[[1, 5], [2, 6]] = gravity
+
+    def remainder_box(lo, hi):
+        """f(x) - f(0) - A x = gravity (tan th - th) in the two velocity rows; tan th - th increases."""
+        rlo, rhi = np.zeros(10), np.zeros(10)
+        tlo, thi = interval.tan(lo[[2, 6]], hi[[2, 6]])
+        rlo[[1, 5]], rhi[[1, 5]] = gravity * (tlo - lo[[2, 6]]), gravity * (thi - hi[[2, 6]])
+        return rlo, rhi
+
     tilt = np.deg2rad(tilt_max_deg)
     thrust = (0.5 * gravity, gravity / kT, 1.5 * gravity)       # uz: min, hover, max
 
@@ -229,6 +243,7 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
         u_eq=np.array([0.0, 0.0, thrust[1]]),
         bang_bang=bang_bang, body=body, state=state, f_box=f_box, g_box=g_box,
         blocks=(((0, 1, 2, 3), (0,)), ((4, 5, 6, 7), (1,)), ((8, 9), (2,))),      # the axes of (24)
+        linear_split=(A, remainder_box),
         params={'k0': k0, 'k1': k1, 'n0': n0, 'kT': kT, 'gravity': gravity,
                 'tilt_max_deg': tilt_max_deg},
     )
@@ -287,6 +302,7 @@ def _velocity_tracking(name, gains, taus, u_max, params, velocity_commands=False
         u_eq=np.zeros(3),
         bang_bang=bang_bang, body=body, state=state, f_box=f_box, g_box=g_box,
         blocks=(((0, 1), (0,)), ((2, 3), (1,)), ((4, 5), (2,))),
+        linear_split=(drift, lambda lo, hi: (np.zeros(6), np.zeros(6))),      # f is linear
         params=params,
         velocity_commands=velocity_commands,
     )

@@ -46,6 +46,41 @@ def test_the_decrease_bound_holds_at_every_sampled_state_of_its_box(name):
                     assert (block.P @ x) @ (model.f(full)[block.S] + G @ u) <= bound + 1e-9
 
 
+@pytest.mark.parametrize('name', [n for n in models.names() if models.get(n).linear_split is not None])
+def test_the_linear_split_is_the_drift_and_the_law_bound_holds_at_every_sampled_state(name):
+    """f(x) = f(0) + A x + r(x) with r in remainder_box at sampled states, A the Jacobian at hover; and where
+    the LQR law stays in the input box over a box, dV/dt + beta V under it is below law_bound at 300 states."""
+    model = models.get(name)
+    A, remainder_box = model.linear_split
+    assert np.allclose(A, model.linearize()[0], atol=1e-6)
+    P = clf.lqr(model)
+    rng = np.random.default_rng(3)
+    f0, proven = model.f(np.zeros(model.n)), 0
+    for _ in range(40):
+        c, half = rng.normal(0.0, 0.3, model.n), rng.uniform(0.01, 0.3, model.n)
+        X = rng.uniform(c - half, c + half, (300, model.n))
+        rlo, rhi = remainder_box(c - half, c + half)
+        r = np.array([model.f(x) - f0 - A @ x for x in X])
+        assert np.all(r >= rlo - 1e-12) and np.all(r <= rhi + 1e-12)
+    for states, inputs in certify.blocks(model, P):
+        block = certify._Block(model, P, states, inputs, np.eye(model.m))
+        K = block.law[0]
+        for _ in range(200):
+            c = rng.normal(0.0, 0.05, len(states))
+            half = rng.uniform(0.001, 0.05, len(states))
+            bound = block.law_bound(c, half)
+            if bound is None:
+                continue
+            proven += 1
+            for x in rng.uniform(c - half, c + half, (300, len(states))):
+                full = block.full(x)
+                u = model.u_eq[block.I] - K @ x
+                G = model.g(full)[np.ix_(block.S, block.I)]
+                value = (block.P @ x) @ (model.f(full)[block.S] + G @ u) + certify.BETA * block.V(x)
+                assert value <= bound + 1e-9
+    assert proven > 100
+
+
 @pytest.mark.parametrize('config', ['tello_hw', 'velocity_sim'])
 def test_the_linear_models_shipped_b_is_certified_and_holds_at_sampled_states_core_included(config):
     model, P, R, b = shipped(config)
