@@ -3,9 +3,9 @@
 Commands are the model's inputs on cmd/nominal -> cmd/safe (Vector3Stamped), or for a velocity model
 velocity set-points on cmd_vel_nominal -> cmd_vel (TwistStamped or Twist; lcbf_ros.commands).
 A command goes out as soon as a fresh odom arrives (at most one per half
-switch period), so the state-to-command latency is one filter step; a timer
-at switch_period, restarted by every odom, sends one only when odom is more
-than FILL_AFTER periods late, so the command keeps its rate when odom slows or
+switch period), so the state-to-command latency is one filter step; a timer,
+restarted by every odom to tick FILL_AFTER periods after it and then every
+switch_period, sends one only in the gaps, so the command keeps its rate when odom slows or
 stops, and never comes from an older state than the newest received.  Every command carries the stamp of
 the state it was computed from.  Ages are measured on the node's clock (use_sim_time works).
 
@@ -77,6 +77,7 @@ class SafetyFilterNode(Node):
         subscribe_moving(self, self.model.k, self.throttle)
         self.period = self.params['switch_period']
         self.timer = self.create_timer(self.period, self.on_timer)
+        self.period_ns, self.fill_after_ns = int(self.period * 1e9), int(FILL_AFTER * self.period * 1e9)
 
     def prepare_map(self, world, changed, pause):
         """On the map worker's thread: D(q) of the new map near its changes and around the robot."""
@@ -117,7 +118,10 @@ class SafetyFilterNode(Node):
         if self.model.velocity_commands:          # only a Twist in base_link needs it
             self.yaw = yaw_of(msg)
         self.x_time, self.x_stamp = self.now(), msg.header.stamp
-        self.timer.reset()          # while odom flows the timer does not wake the node (~0.2 ms a wake)
+        # While odom flows the timer does not wake the node (a tick costs ~0.2 ms): it ticks FILL_AFTER periods
+        # after the last odom, then every period (on_timer).
+        self.timer.timer_period_ns = self.fill_after_ns
+        self.timer.reset()
         self.last_tick = None
         if self.x_time - self.last_publish >= 0.5 * self.period:
             self.publish()
@@ -132,11 +136,14 @@ class SafetyFilterNode(Node):
         the half-period limit, locked in phase with odom.  Nor does it fill for an odom a little late (sim_plant's
         timer, the DDS below it): that odom would find the timer's command from the state before just sent, and
         wait for the next tick; so the timer sends once FILL_AFTER periods passed without odom.  Every odom
-        restarts it, so it ticks one period after the last odom, then every period."""
+        restarts it to tick FILL_AFTER periods later; from that tick on it ticks every period."""
         tick = time.monotonic()
         if self.last_tick is not None:
             self.tick_intervals.append(tick - self.last_tick)
         self.last_tick = tick
+        if self.timer.timer_period_ns != self.period_ns:
+            self.timer.timer_period_ns = self.period_ns
+            self.timer.reset()
         if self.x_time is None or self.now() - self.x_time >= FILL_AFTER * self.period:
             self.publish()
 

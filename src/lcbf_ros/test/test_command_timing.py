@@ -7,7 +7,7 @@ import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
 
-from lcbf_ros.safety_filter_node import SafetyFilterNode
+from lcbf_ros.safety_filter_node import FILL_AFTER, SafetyFilterNode
 
 
 @pytest.fixture
@@ -84,10 +84,15 @@ def test_an_odom_a_little_late_gets_its_command_and_the_timer_sends_none_from_th
     assert len(sent) == 100 and all(t == x_time for t, x_time in sent), [s for s in sent if s[0] != s[1]][:3]
 
 
-def test_each_odom_restarts_the_timer(node):
-    """While odom flows the timer does not tick: an odom 8 ms into a 10 ms period pushes the next tick a
-    whole period on (a no-op tick costs the node ~0.2 ms, ~2% of a core at 100 Hz)."""
-    scripted(node)
+def test_each_odom_restarts_the_timer_to_tick_in_its_gap_then_every_period(node):
+    """While odom flows the timer does not tick (a no-op tick costs the node ~0.2 ms, ~2% of a core at
+    100 Hz): an odom 8 ms into a 10 ms period puts the next tick FILL_AFTER periods after it; that tick
+    fills, and puts the next one a period after itself."""
+    clock, sent = scripted(node)
     time.sleep(0.8 * node.period)
     node.on_odom(Odometry())
-    assert node.timer.time_until_next_call() * 1e-9 > 0.9 * node.period
+    assert node.timer.time_until_next_call() * 1e-9 > (FILL_AFTER - 0.1) * node.period
+    clock[0] += FILL_AFTER * node.period
+    node.on_timer()
+    assert len(sent) == 2 and sent[1][0] == clock[0]
+    assert 0.9 * node.period < node.timer.time_until_next_call() * 1e-9 <= node.period
