@@ -5,21 +5,21 @@ eps b <= V(x) <= b has an input u in the box with
 
     dV/dx (f(x) + g(x) u) <= -beta V(x)                       (8), with beta(V) = beta V.
 
-Boxes cover the ellipsoid V <= b.  On a box, two inputs held over the whole box, the one that decreases V
-most at the box's centre (a corner of the input box, the decrease being linear in u) and the LQR law's
-there, u_eq - R^-1 g' P x clipped to the box (near the surface where the best corner flips, the corner's
-decrease is first order in the box's size, the law's second), and for each a sound upper bound of the
-decrease over the whole box (interval arithmetic on the model's own f_box and g_box, interval.py): at or
-below -beta V for either the box is proven.  For a model with a constant g and its drift split into an exact
-linear part and a remainder (Model.linear_split), a box where the LQR law u_eq - K x stays inside the input
-box is proven from the closed loop itself: there dV/dt + beta V = -0.5 x'Wx + (P x)'r(x) with
-W = -(P (A - G K) + (A - G K)'P) - beta P, the concave quadratic bounded by its tangent plane (or, for W
-positive definite, by lambda_min(W) |x|^2) and the remainder r by interval arithmetic: the region where the
-law is unsaturated costs a few boxes, not the (1/size)^n that interval bounds first order in the box's size
-would need there; if its centre itself has no such input, b is refuted with the centre as the counter-example;
-else the box is split in two across its widest side (relative to the ellipsoid's extent).  Boxes wholly
-outside the ellipsoid or inside the core V < eps b are dropped (V is convex: its tangent plane at the
-centre bounds it below on the box, and the same plane plus the quadratic term's largest value above).
+Boxes cover the ellipsoid V <= b; boxes wholly outside it or inside the core V < eps b are dropped (V is
+convex: its tangent plane at the centre bounds it below on the box, and the same plane plus the quadratic
+term's largest value above).  If a box's centre has no input meeting (8), b is refuted with the centre as
+the counter-example.  Else the box is proven by either of two bounds, or split in two across its widest
+side (relative to the ellipsoid's extent):
+- two inputs held over the whole box, the one that decreases V most at its centre (a corner of the input
+  box, the decrease being linear in u) and the LQR law's there, u_eq - R^-1 g' P x clipped to the box, and
+  for each a sound upper bound of the decrease over the box (interval arithmetic on the model's own f_box
+  and g_box, interval.py), at or below -beta V;
+- for a model with a constant g and its drift split into an exact linear part and a remainder
+  (Model.linear_split), where the LQR law u_eq - K x stays inside the input box over the whole box, the
+  closed loop itself: dV/dt + beta V = -0.5 x'Wx + (P x)'r(x) with W = -(P (A - G K) + (A - G K)'P) - beta P
+  positive semi-definite, the concave quadratic bounded by its tangent plane (or by lambda_min(W) |x|^2)
+  and the remainder r by interval arithmetic.  Where the law is unsaturated this costs a few boxes, not the
+  (1/size)^n that bounds first order in the box's size need near the surface where the best corner flips.
 
 The core: for a model whose f is linear in x and g constant (velocity_setpoint, tello_translational, the
 uav10's vertical axis), the shell implies the core (at s x, 0 < s < 1, the input u_eq + s (u - u_eq) is in the
