@@ -17,6 +17,7 @@ from .factory import (
     walled,
 )
 from .maps import MapError, check_free, load_map
+from .model_error import plant_with_error
 from .moving import MovingTruth
 from .params import ConfigError, load_config, section_values
 from .report import write_run
@@ -50,6 +51,12 @@ def parser():
     p.add_argument('--duration', type=float, help='longest flight (s)')
     p.add_argument('--noise', type=float, help='std. dev. of the measurement noise')
     p.add_argument('--delay', type=float, help='measurement delay (s)')
+    p.add_argument('--mismatch', type=float, metavar='F',
+                   help="the plant's constants each scaled by a seeded factor in [1 - F, 1 + F] (sim_plant's "
+                        'mismatch); the filter keeps the nominal ones')
+    p.add_argument('--gust', type=float, metavar='A',
+                   help="an unmodelled acceleration of up to A m/s^2, new direction and size every second "
+                        "(sim_plant's gust)")
     p.add_argument('--unknown', action='store_true',
                    help="start with an empty map and build it from the simulated sensor (sim_plant's sensor_*; "
                         "map_server's voxel_size, hit_threshold, clear_by_rays, publish_period)")
@@ -69,16 +76,21 @@ def make_safety(method, config, world):
 
 
 def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noise=None, delay=None,
-             progress=None, unknown=False, frozen=False):
+             progress=None, unknown=False, frozen=False, mismatch=None, gust=None):
     """One scenario from a loaded config: returns (model, ScenarioResult).  unknown: the filter and the planner
     know only what the simulated sensor has shown them of `world`.  The map_server section's moving_* add
-    moving cubes, told every moving_period as velocities (frozen: as static cubes where they are)."""
+    moving cubes, told every moving_period as velocities (frozen: as static cubes where they are).
+    mismatch, gust (default: sim_plant's): the plant's model error (model_error.py), seeded by `seed`."""
     sim, scen = config['sim_plant'], config['lcbf_sim']
     duration = scen['duration'] if duration is None else duration
     noise = sim['noise'] if noise is None else noise
     delay = sim['delay'] if delay is None else delay
+    mismatch = sim['mismatch'] if mismatch is None else mismatch
+    gust = sim['gust'] if gust is None else gust
     if duration <= 0 or noise < 0 or delay < 0:
         raise ConfigError('--duration must be positive, --noise and --delay non-negative')
+    if not (0 <= mismatch < 1 and gust >= 0):
+        raise ConfigError(f'--mismatch must be in [0, 1) and --gust non-negative, got {mismatch} and {gust}')
     if unknown and method != 'lcbf':
         raise ConfigError('--unknown flies the lcbf filter only: the baselines take no map updates')
     if (config['map_server']['moving_count'] or world.moving is not None) and method != 'lcbf':
@@ -99,12 +111,16 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
         print(f"lcbf-sim: no route at plan_clearance {config['planner']['plan_clearance']} m: flying one at "
               f'{planner.clearance_used} m', file=sys.stderr)
     planner.set_goal(goal)         # the flight plans from the state it measures, as the planner node does
+    plant, gusts, model_error = plant_with_error(planner.model, mismatch, gust, seed)
     result = run_scenario(planner.model, world, safety, planner, start, goal, duration,
                           control_period=config['safety_filter']['switch_period'],
                           dt=sim['integration_step'], robot_radius=sim['robot_radius'],
                           goal_tolerance=config['planner']['goal_tolerance'], noise=noise, delay=delay,
-                          seed=seed, method=method, progress=progress, sensed=sensed, moving=moving)
+                          seed=seed, method=method, progress=progress, sensed=sensed, moving=moving,
+                          plant=plant, gust=gusts)
+    result.model_error = model_error
     return planner.model, result
+
 
 
 def print_progress(fraction):
@@ -131,7 +147,7 @@ def run(args):
     config['map_server'] = section_values('map_server', dict(config['map_server'], **given), 'lcbf-sim')
     progress = print_progress if sys.stderr.isatty() else None
     model, result = simulate(config, world, start, goal, seed, args.method, args.duration, args.noise,
-                             args.delay, progress, args.unknown, args.frozen)
+                             args.delay, progress, args.unknown, args.frozen, args.mismatch, args.gust)
     if progress:
         print(file=sys.stderr)
     return write_run(args.out, model, world, result, start, goal, title=f'{args.method}, seed {seed}')

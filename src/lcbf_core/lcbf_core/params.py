@@ -142,6 +142,12 @@ SECTIONS = {
         Param('odom_rate', 100.0, 'rate of odom (Hz, simulated time)', 1.0, 1000.0, read_only=True),
         Param('noise', 0.0, 'std. dev. of the noise added to every state component on /odom', 0.0, 10.0),
         Param('delay', 0.0, 'age of the state published on odom (s)', 0.0, 1.0),
+        Param('mismatch', 0.0, "model error: each of the plant's constants scaled by a factor drawn from "
+              "[1 - mismatch, 1 + mismatch] (seeded by model_error_seed); the filter keeps the nominal ones",
+              0.0, 0.9, read_only=True),
+        Param('gust', 0.0, 'unmodelled acceleration of up to this (m/s^2), its direction and size drawn anew '
+              'every second (seeded by model_error_seed)', 0.0, 50.0, read_only=True),
+        Param('model_error_seed', 0, 'seed of the mismatch factors and the gusts', 0, 2**31 - 1, read_only=True),
         RADIUS,
         WALLS,
         Param('map_file', '', 'the true map for the collision check and the sensor (YAML, ours or Nav2\'s; relative '

@@ -4,6 +4,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .model_error import disturbance
 from .moving import frozen
 from .reach import prove_unavoidable
 from .world import cube_gaps
@@ -14,12 +15,15 @@ PROOF_SLACK = 0.5
 NEAR_COLLISION = 2.0
 
 
-def rk4_step(model, x, u, dt):
-    """One classical Runge-Kutta step of x' = f(x) + g(x) u, eq. (1), with u held over dt."""
-    k1 = model.dynamics(x, u)
-    k2 = model.dynamics(x + 0.5 * dt * k1, u)
-    k3 = model.dynamics(x + 0.5 * dt * k2, u)
-    k4 = model.dynamics(x + dt * k3, u)
+def rk4_step(model, x, u, dt, d=None):
+    """One classical Runge-Kutta step of x' = f(x) + g(x) u (+ d, an unmodelled term), eq. (1), with u and d
+    held over dt."""
+    def rate(x):
+        return model.dynamics(x, u) if d is None else model.dynamics(x, u) + d
+    k1 = rate(x)
+    k2 = rate(x + 0.5 * dt * k1)
+    k3 = rate(x + 0.5 * dt * k2)
+    k4 = rate(x + dt * k3)
     return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
@@ -30,7 +34,8 @@ class ScenarioResult:
     step time (ms), the moving cubes' centres (empty without); h_true None where no true state was at hand
     (the node demo), and then the summary leaves h_true_min out.  unavoidable: for a collision, the proof that
     no input could have avoided it (reach.prove_unavoidable), {'from_s': t0, 'at_s': t*}, or None.
-    deferred_steps: steps whose switch left points for later (the filter's step_budget)."""
+    deferred_steps: steps whose switch left points for later (the filter's step_budget).  model_error: the
+    plant's constant factors and gust amplitude when it is not the filter's model (model_error.py), or None."""
 
     t: np.ndarray
     x: np.ndarray
@@ -51,6 +56,7 @@ class ScenarioResult:
     moving: np.ndarray = None
     unavoidable: dict = None
     deferred_steps: int = 0
+    model_error: dict = None
 
     def summary(self):
         statuses = np.array(self.status)
@@ -72,6 +78,7 @@ class ScenarioResult:
             'method': self.method,
             'seed': int(self.seed),
             **({} if self.h_true is None else {'h_true_min': least(self.h_true)}),
+            **({} if self.model_error is None else {'model_error': self.model_error}),
         }
 
 
@@ -87,7 +94,7 @@ def least(values):
 
 def run_scenario(model, world, safety, planner, start, goal, duration, control_period=0.01, dt=1e-3,
                  robot_radius=0.2, goal_tolerance=0.5, noise=0.0, delay=0.0, seed=0, method='lcbf',
-                 progress=None, sensed=None, moving=None):
+                 progress=None, sensed=None, moving=None, plant=None, gust=None):
     """Fly start -> goal for at most `duration` s; stops at the goal, on a collision, or more than
     1 m outside the map's bounds (left_map).
 
@@ -100,12 +107,15 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     position (safety.set_world, planner.update_world), while collisions are checked against `world`.
     moving: a moving.MovingTruth; its cubes move (and count for collisions) at every integration step and
     are told to the filter and the planner every update_period (docs/moving.md).
+    plant: the model the true state flies (default `model`, the filter's); gust: a model_error.Gust, an
+    unmodelled acceleration held over each control step.
     A collision is checked for a proof that it was unavoidable (reach.prove_unavoidable) from the true state
     at the last time the filter was told something it could not have predicted of the cubes near the robot:
     the first update after the last change of such a cube's velocity (a bounce; every later update only
     repeats the constant-velocity motion the filter assumes).  Without moving cubes near, that is the start.
     """
     rng = np.random.default_rng(seed + 7919)
+    plant = model if plant is None else plant
     substeps = max(1, int(round(control_period / dt)))
     delay_steps = int(round(delay / control_period))
     pos = list(model.position_index)
@@ -151,8 +161,10 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
         if moving is not None:
             rows['moving'].append(cubes.centers.copy())
         h_true = active_h(x, t)
+        d = None if gust is None else disturbance(plant, gust.at(t))
+        u = out.u if plant is model else np.clip(out.u, plant.u_min, plant.u_max)     # the plant's own box
         for j in range(substeps):
-            x = rk4_step(model, x, out.u, dt)
+            x = rk4_step(plant, x, u, dt, d)
             h_true = min(h_true, active_h(x, t + (j + 1) * dt))
             clearance = world.distance(x[pos], max_range=search)[0] - robot_radius
             if moving is not None:

@@ -7,6 +7,8 @@ from their stamp with their velocities (bouncing off the bounds).  ~/reset (std_
 the start.
 With a sensor, it publishes what a range sensor on the robot sees of the truth on points
 (PointCloud2 in base_link) at sensor_rate.
+With mismatch or gust it flies a plant that is not the filter's model (lcbf_core.model_error): its
+constants scaled by seeded factors, and an unmodelled acceleration (the draw is logged at start-up).
 
 With publish_clock it is the graph's clock: simulated time starts at 0, runs real_time_factor times
 as fast as the wall clock and goes out on /clock, so the other nodes run with use_sim_time."""
@@ -29,6 +31,7 @@ from visualization_msgs.msg import MarkerArray
 from lcbf_core.factory import model_from, walled
 from lcbf_core.maps import load_map
 from lcbf_core.sensing import make_sensor
+from lcbf_core.model_error import disturbance, plant_with_error
 from lcbf_core.sim import rk4_step
 
 from . import commands, diagnostics
@@ -46,6 +49,10 @@ class SimPlant(Node):
         super().__init__('sim_plant', **node_options)
         self.params = declare(self, 'sim_plant', validate=self.check_parameter)
         self.model = model_from(self.params)
+        self.plant, self.gust, model_error = plant_with_error(self.model, self.params['mismatch'], self.params['gust'],
+                                                              self.params['model_error_seed'])
+        if model_error is not None:
+            self.get_logger().info(f'model error: {model_error}')
         self.check_parameter('start', self.params['start'])
         self.rate = self.params['real_time_factor']
         if self.rate != 1.0 and not self.params['publish_clock']:
@@ -97,7 +104,7 @@ class SimPlant(Node):
 
     def on_command(self, command):
         if np.all(np.isfinite(command.u)):
-            self.u = np.clip(command.u, self.model.u_min, self.model.u_max)
+            self.u = np.clip(command.u, self.plant.u_min, self.plant.u_max)
             self.u_time = self.now().nanoseconds * 1e-9
         else:
             self.get_logger().warning('non-finite command ignored; holding the last one', throttle_duration_sec=1.0)
@@ -134,8 +141,9 @@ class SimPlant(Node):
         if moving is not None and self.world is not None and self.world.bounds is not None:
             moving = moving.advanced(self.now().nanoseconds * 1e-9 - moving.stamp, self.world.bounds)
         positions = []
+        d = None if self.gust is None else disturbance(self.plant, self.gust.at(self.sim_time))
         for _ in range(steps):
-            self.x = rk4_step(self.model, self.x, u, dt)
+            self.x = rk4_step(self.plant, self.x, u, dt, d)
             positions.append(self.x[pos])
         if self.world is not None and not self.collided and positions:
             self.check_collision(np.array(positions), moving, dt)

@@ -1,0 +1,66 @@
+"""A plant that is not the model: the mismatch's factors, the gusts, and lcbf-sim flying them."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from lcbf_core import cli, models
+from lcbf_core.model_error import GUST_PERIOD, Gust, disturbance, mismatched, plant_with_error
+
+CONFIG = os.path.join(os.path.dirname(__file__), '..', '..', '..', 'config', 'planar_sim.yaml')
+
+
+@pytest.mark.parametrize('name', models.names())
+def test_each_constant_is_scaled_by_a_seeded_factor_within_the_spread(name):
+    model = models.get(name)
+    plant, factors = mismatched(model, 0.2, np.random.default_rng(4))
+    assert set(factors) == set(models.constant_names(name))
+    assert all(0.8 <= f <= 1.2 for f in factors.values()) and len(set(factors.values())) == len(factors)
+    assert all(plant.params[c] == pytest.approx(model.params[c] * f) for c, f in factors.items())
+    assert mismatched(model, 0.2, np.random.default_rng(4))[1] == factors
+    with pytest.raises(ValueError, match='mismatch'):
+        mismatched(model, 1.0, np.random.default_rng(4))
+
+
+def test_a_gust_holds_a_second_then_changes_and_never_exceeds_its_amplitude():
+    gust = Gust(3, 2.0, np.random.default_rng(5))
+    values = np.array([gust.at(t) for t in np.arange(0.0, 20.0, 0.01)])
+    per_period = int(round(GUST_PERIOD / 0.01))
+    sizes = np.linalg.norm(values, axis=1)
+    assert sizes.max() <= 2.0 and sizes.max() > 1.0
+    for start in range(0, len(values), per_period):
+        assert np.all(values[start:start + per_period] == values[start])
+    assert len({tuple(v) for v in values}) == 20
+    again = Gust(3, 2.0, np.random.default_rng(5))
+    assert np.array_equal(again.at(7.5), values[750])          # the sequence is the seed's, whatever is asked
+
+
+def test_the_gust_enters_the_velocity_states():
+    model = models.uav10()
+    d = disturbance(model, np.array([1.0, 2.0, 3.0]))
+    assert d[[1, 5, 9]].tolist() == [1.0, 2.0, 3.0] and np.count_nonzero(d) == 3
+    plant, gust, record = plant_with_error(model, 0.0, 0.0, 0)
+    assert plant is model and gust is None and record is None
+
+
+def fly(tmp_path, *args):
+    out = tmp_path / '_'.join(a.strip('-') for a in args)
+    assert cli.main(['--config', CONFIG, '--duration', '3', '--out', str(out), *args]) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    final = np.loadtxt(out / 'trajectory.csv', delimiter=',', skiprows=1, usecols=range(1, 7))[-1]
+    return summary, final
+
+
+def test_lcbf_sim_flies_the_plant_with_its_error_and_records_the_draw(tmp_path):
+    """The same 3 s planar flight: without model error no record; with a 20% mismatch or a 1 m/s^2 gust
+    the plant flies elsewhere (the filter keeps the nominal constants), and summary.json says what was drawn."""
+    clean, x_clean = fly(tmp_path)
+    assert 'model_error' not in clean
+    mismatch, x_mismatch = fly(tmp_path, '--mismatch', '0.2')
+    gust, x_gust = fly(tmp_path, '--gust', '1.0')
+    assert set(mismatch['model_error']['factors']) == {'gravity', 'thrust_max'}
+    assert mismatch['model_error']['mismatch'] == 0.2 and gust['model_error']['gust'] == 1.0
+    assert set(gust['model_error']['factors'].values()) == {1.0}
+    for x in (x_mismatch, x_gust):
+        assert np.linalg.norm(x[[0, 2]] - x_clean[[0, 2]]) > 0.01
