@@ -1,6 +1,7 @@
 """make campaign: is the robot safe beyond the paper's assumptions?  Seeded closed-loop lcbf-sim runs on
 random maps of three densities in 2D and 3D, random start and goal joined by a route, both nominals,
-in bands of measurement noise and delay.
+in bands of measurement noise and delay, and of model error (the plant's constants off the filter's by up
+to 10% or 20%, or gusts: lcbf-sim's --mismatch and --gust).
 
 A band is (noise, delay, estimator): the estimator 'off' flies the measured state as it comes;
 'predict' predicts it over the delay (compensate_delay); 'observer' also blends it with the model's
@@ -8,7 +9,8 @@ prediction (measurement_weight 0.3) and enforces the condition with a noise marg
 (noise_margin 3).  The 30 ms / 0.02 band flies all three on the same seeds.  Writes
 docs/results/campaign.md, .json and campaign.png; exits 1 unless there are 0 collisions in every band
 (the estimator off included), h_true_min >= 0 in every noise-free run, and the 30 ms / 0.02 band's worst
-h_true_min is 5x closer to zero with the observer than off.
+h_true_min is 5x closer to zero with the observer than off.  The model-error bands are measured, not gated:
+the filter has no margin for model error yet, so its guarantee does not cover them.
 """
 import json
 import os
@@ -34,9 +36,11 @@ WORLDS = [('planar_sim.yaml', 25.0, (20, 40, 60)), ('uav3d_sim.yaml', 30.0, (100
 ESTIMATORS = {'off': dict(compensate_delay=False),
               'predict': dict(compensate_delay=True),
               'observer': dict(compensate_delay=True, measurement_weight=0.3, noise_margin=3.0)}
-# (noise, delay (s), estimators, runs per estimator)
-BANDS = [(0.0, 0.0, ('predict',), 80), (0.005, 0.01, ('observer',), 40),
-         (0.02, 0.03, ('off', 'predict', 'observer'), 40), (0.05, 0.05, ('observer',), 60)]
+# (noise, delay (s), estimators, runs per estimator, mismatch, gust (m/s^2))
+BANDS = [(0.0, 0.0, ('predict',), 80, 0.0, 0.0), (0.005, 0.01, ('observer',), 40, 0.0, 0.0),
+         (0.02, 0.03, ('off', 'predict', 'observer'), 40, 0.0, 0.0), (0.05, 0.05, ('observer',), 60, 0.0, 0.0),
+         (0.0, 0.0, ('predict',), 40, 0.1, 0.0), (0.0, 0.0, ('predict',), 40, 0.2, 0.0),
+         (0.0, 0.0, ('predict',), 40, 0.0, 0.5)]
 DURATION = 90.0        # (s) longest flight
 COMPARED = (0.02, 0.03)
 
@@ -44,15 +48,20 @@ COMPARED = (0.02, 0.03)
 def jobs(scale):
     """One job per (band, estimator, seed): the seed picks the world, density, nominal, map and route."""
     out = []
-    for noise, delay, estimators, runs in BANDS:
+    for noise, delay, estimators, runs, mismatch, gust in BANDS:
         for seed in range(max(2, int(round(runs * scale)))):
             for estimator in estimators:
-                out.append((noise, delay, estimator, seed))
+                out.append((noise, delay, estimator, mismatch, gust, seed))
     return out
 
 
+def band_of(run):
+    """A run's band as its row names it: noise, delay (ms), estimator, mismatch, gust."""
+    return run['noise'], round(run['delay'] * 1e3), run['estimator'], run['mismatch'], run['gust']
+
+
 def one_run(job):
-    noise, delay, estimator, seed = job
+    noise, delay, estimator, mismatch, gust, seed = job
     config_name, edge, counts = WORLDS[seed % 2]
     count = counts[(seed // 2) % 3]
     nominal = ('path_following', 'bang_bang')[(seed // 6) % 2]
@@ -64,21 +73,23 @@ def one_run(job):
     centers, sizes = random_cubes(count, 2.0, bounds, seed=1000 + seed)
     world = CubeWorld(centers, sizes, bounds=bounds)
     start, goal = start_and_goal(config, world, seed)
-    _, result = simulate(config, world, start, goal, seed, noise=noise, delay=delay, duration=DURATION)
-    return dict(result.summary(), noise=noise, delay=delay, estimator=estimator, dims=k, cubes=count,
-                nominal=nominal)
+    _, result = simulate(config, world, start, goal, seed, noise=noise, delay=delay, duration=DURATION,
+                         mismatch=mismatch, gust=gust)
+    return dict(result.summary(), noise=noise, delay=delay, estimator=estimator, mismatch=mismatch, gust=gust,
+                dims=k, cubes=count, nominal=nominal)
 
 
 def band_rows(runs):
     rows = []
-    for noise, delay, estimators, _ in BANDS:
+    for noise, delay, estimators, _, mismatch, gust in BANDS:
         for estimator in estimators:
-            band = [r for r in runs if (r['noise'], r['delay'], r['estimator']) == (noise, delay, estimator)]
+            band = [r for r in runs if band_of(r) == (noise, round(delay * 1e3), estimator, mismatch, gust)]
             if not band:
                 continue
             clearance = np.array([r['min_clearance_m'] for r in band])
             h_true = [r['h_true_min'] for r in band if r['h_true_min'] is not None]
-            rows.append({'noise': noise, 'delay_ms': round(delay * 1e3), 'estimator': estimator, 'runs': len(band),
+            rows.append({'noise': noise, 'delay_ms': round(delay * 1e3), 'estimator': estimator, 'mismatch': mismatch,
+                         'gust': gust, 'runs': len(band),
                          'collisions': sum(r['collided'] for r in band),
                          'reached': sum(r['reached_goal'] for r in band),
                          'h_true_min': min(h_true), 'h_true_negative_runs': sum(h < 0 for h in h_true),
@@ -93,12 +104,13 @@ def band_rows(runs):
 
 
 def markdown(rows):
-    lines = ['| noise | delay (ms) | estimator | runs | collisions | reached | left map | worst h_true_min | runs '
-             'with h_true < 0 | worst h_min (measured) | min clearance p0 / p5 / p50 (m) | hold_limited / fallback '
-             '/ all steps |',
-             '|---|---|---|---|---|---|---|---|---|---|---|---|']
+    lines = ['| noise | delay (ms) | estimator | mismatch | gust (m/s^2) | runs | collisions | reached | left map | '
+             'worst h_true_min | runs with h_true < 0 | worst h_min (measured) | min clearance p0 / p5 / p50 (m) | '
+             'hold_limited / fallback / all steps |',
+             '|---|---|---|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
-        lines.append(f"| {r['noise']} | {r['delay_ms']} | {r['estimator']} | {r['runs']} | {r['collisions']} | "
+        lines.append(f"| {r['noise']} | {r['delay_ms']} | {r['estimator']} | {r['mismatch']:.0%} | {r['gust']} | "
+                     f"{r['runs']} | {r['collisions']} | "
                      f"{r['reached']} | {r['left_map']} | {r['h_true_min']:.5f} | {r['h_true_negative_runs']} | "
                      f"{r['h_min']:.3f} | {r['clearance_p0']:.3f} / {r['clearance_p5']:.3f} / "
                      f"{r['clearance_p50']:.3f} | {r['hold_limited_steps']} / {r['fallback_steps']} / {r['steps']} |")
@@ -109,11 +121,13 @@ def figure(runs, rows, path):
     fig, ax = plt.subplots(figsize=(8, 4.5))
     labels = []
     for i, row in enumerate(rows):
-        band = [r['h_true_min'] for r in runs if (r['noise'], round(r['delay'] * 1e3), r['estimator']) ==
-                (row['noise'], row['delay_ms'], row['estimator']) and r['h_true_min'] is not None]
+        band = [r['h_true_min'] for r in runs if band_of(r) == (row['noise'], row['delay_ms'], row['estimator'],
+                                                               row['mismatch'], row['gust'])
+                and r['h_true_min'] is not None]
         jitter = np.random.default_rng(i).uniform(-0.15, 0.15, len(band))
         ax.plot(i + jitter, band, '.', alpha=0.6)
-        labels.append(f"{row['noise']} / {row['delay_ms']} ms\n{row['estimator']}")
+        error = f"\n{row['mismatch']:.0%} / {row['gust']}" if row['mismatch'] or row['gust'] else ''
+        labels.append(f"{row['noise']} / {row['delay_ms']} ms\n{row['estimator']}{error}")
     ax.axhline(0.0, color='k', lw=0.8)
     ax.set_yscale('symlog', linthresh=1e-3)
     ax.set_xticks(range(len(rows)), labels, fontsize=8)
@@ -126,17 +140,21 @@ def figure(runs, rows, path):
 
 def verdict(rows, runs):
     """(ok, lines): the issue's acceptance figures."""
-    compared = {r['estimator']: r['h_true_min'] for r in rows if (r['noise'], r['delay_ms']) ==
+    gated = [r for r in rows if not (r['mismatch'] or r['gust'])]
+    compared = {r['estimator']: r['h_true_min'] for r in gated if (r['noise'], r['delay_ms']) ==
                 (COMPARED[0], round(COMPARED[1] * 1e3))}
     ratio = compared['off'] / compared['observer'] if compared['observer'] < 0 else float('inf')
     closer = f'{ratio:.1f}x closer to zero' if compared['observer'] < 0 else 'the observer stays at or above zero'
-    noise_free = [r for r in runs if r['noise'] == 0 and r['delay'] == 0]
-    collisions = sum(r['collisions'] for r in rows)
+    noise_free = [r for r in runs if r['noise'] == 0 and r['delay'] == 0 and not (r['mismatch'] or r['gust'])]
+    collisions = sum(r['collisions'] for r in gated)
     negative = sum(r['h_true_min'] is None or r['h_true_min'] < 0 for r in noise_free)
-    lines = [f'Collisions, every band (the estimator off included): {collisions}.',
+    model_error = [f"{r['mismatch']:.0%} mismatch, {r['gust']} m/s^2 gusts: {r['collisions']} collisions in "
+                   f"{r['runs']}, worst h_true_min {r['h_true_min']:.4f}" for r in rows if r['mismatch'] or r['gust']]
+    lines = [f'Collisions, every band of noise and delay (the estimator off included): {collisions}.',
              f'Noise-free, delay-free runs with h_true_min < 0: {negative} of {len(noise_free)}.',
              f"{COMPARED[0]} / {round(COMPARED[1] * 1e3)} ms band, worst h_true_min: off {compared['off']:.4f}, "
-             f"predict {compared['predict']:.4f}, observer {compared['observer']:.4f}: {closer}."]
+             f"predict {compared['predict']:.4f}, observer {compared['observer']:.4f}: {closer}.",
+             'Model error, measured, not gated (no margin for it yet): ' + '; '.join(model_error) + '.']
     return collisions == 0 and negative == 0 and ratio >= 5.0, lines
 
 
@@ -144,7 +162,7 @@ def main():
     args = campaign_arguments(__doc__)
     todo = jobs(args.seeds / 20.0)
     runs = fly_all(one_run, todo, args.jobs, lambda r: f"noise {r['noise']} delay {r['delay']} {r['estimator']} "
-                   f"seed {r['seed']} {r['dims']}D {r['nominal']}: goal={r['reached_goal']} collided={r['collided']} "
+                   f"mismatch {r['mismatch']} gust {r['gust']} seed {r['seed']} {r['dims']}D {r['nominal']}: goal={r['reached_goal']} collided={r['collided']} "
                    f"h_true_min={r['h_true_min']}")
     rows = band_rows(runs)
     ok, lines = verdict(rows, runs)
@@ -155,8 +173,7 @@ def main():
     with open(os.path.join(args.out, 'campaign.md'), 'w') as fh:
         fh.write(text)
     with open(os.path.join(args.out, 'campaign.json'), 'w') as fh:
-        json.dump({'rows': rows, 'runs': sorted(runs, key=lambda r: (r['noise'], r['delay'], r['estimator'],
-                                                                     r['seed']))}, fh, indent=1)
+        json.dump({'rows': rows, 'runs': sorted(runs, key=lambda r: (*band_of(r), r['seed']))}, fh, indent=1)
     figure(runs, rows, os.path.join(args.out, 'campaign.png'))
     print(text)
     return 0 if ok else 1
