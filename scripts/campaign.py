@@ -162,8 +162,8 @@ def main():
     args = campaign_arguments(__doc__)
     todo = jobs(args.seeds / 20.0)
     runs = fly_all(one_run, todo, args.jobs, lambda r: f"noise {r['noise']} delay {r['delay']} {r['estimator']} "
-                   f"mismatch {r['mismatch']} gust {r['gust']} seed {r['seed']} {r['dims']}D {r['nominal']}: goal={r['reached_goal']} collided={r['collided']} "
-                   f"h_true_min={r['h_true_min']}")
+                   f"mismatch {r['mismatch']} gust {r['gust']} seed {r['seed']} {r['dims']}D {r['nominal']}: "
+                   f"goal={r['reached_goal']} collided={r['collided']} h_true_min={r['h_true_min']}")
     rows = band_rows(runs)
     ok, lines = verdict(rows, runs)
     text = '\n'.join([f'Produced by `make campaign` ({len(runs)} runs, longest flight {DURATION:.0f} s; random maps '

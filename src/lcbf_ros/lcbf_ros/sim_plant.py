@@ -30,8 +30,8 @@ from visualization_msgs.msg import MarkerArray
 
 from lcbf_core.factory import model_from, walled
 from lcbf_core.maps import load_map
-from lcbf_core.sensing import make_sensor
 from lcbf_core.model_error import disturbance, plant_with_error
+from lcbf_core.sensing import make_sensor
 from lcbf_core.sim import rk4_step
 
 from . import commands, diagnostics
