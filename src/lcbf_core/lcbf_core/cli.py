@@ -122,7 +122,6 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     return planner.model, result
 
 
-
 def print_progress(fraction):
     print(f'\rlcbf-sim: {fraction * 100:5.1f}% of the longest flight', end='', file=sys.stderr, flush=True)
 

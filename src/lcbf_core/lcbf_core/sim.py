@@ -176,8 +176,10 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
                 near = [] if cubes is None else news[np.linalg.norm(cube_gaps(
                     x[pos] - cubes.centers, cubes.sizes[:, None] / 2), axis=1) < NEAR_COLLISION]
                 t_told, x_told, cubes_told = updates[max(near, default=0)]
-                t_hit = prove_unavoidable(model, x_told, t_told, world, cubes_told, robot_radius,
-                                          horizon=t + (j + 1) * dt - t_told + PROOF_SLACK, dt=dt)
+                # The proof holds for the model's own dynamics: none with a plant that is not it.
+                t_hit = None if plant is not model or gust is not None else prove_unavoidable(
+                    model, x_told, t_told, world, cubes_told, robot_radius,
+                    horizon=t + (j + 1) * dt - t_told + PROOF_SLACK, dt=dt)
                 unavoidable = None if t_hit is None else {'from_s': round(t_told, 3), 'at_s': round(t_hit, 3)}
                 break
         rows['h_true'].append(h_true)
