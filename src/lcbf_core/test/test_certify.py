@@ -46,6 +46,25 @@ def test_the_decrease_bound_holds_at_every_sampled_state_of_its_box(name):
                     assert (block.P @ x) @ (model.f(full)[block.S] + G @ u) <= bound + 1e-9
 
 
+@pytest.mark.parametrize('name', [n for n in models.names() if models.get(n).blocks])
+def test_a_models_blocks_are_independent_subsystems(name):
+    """Each block's rows of f and g depend on its own states only and take its own inputs only, at sampled
+    states (what certifying the blocks one at a time rests on); the blocks cover every state and input once."""
+    model = models.get(name)
+    states = sorted(i for s, _ in model.blocks for i in s)
+    inputs = sorted(i for _, u in model.blocks for i in u)
+    assert states == list(range(model.n)) and inputs == list(range(model.m))
+    rng = np.random.default_rng(6)
+    for x in rng.normal(0.0, 0.5, (50, model.n)):
+        for S, I in model.blocks:
+            others = [i for i in range(model.n) if i not in S]
+            y = x.copy()
+            y[others] = rng.normal(0.0, 0.5, len(others))
+            assert np.allclose(model.f(x)[list(S)], model.f(y)[list(S)])
+            assert np.allclose(model.g(x)[list(S)], model.g(y)[list(S)])
+            assert np.all(model.g(x)[np.ix_(S, [i for i in range(model.m) if i not in I])] == 0)
+
+
 @pytest.mark.parametrize('name', [n for n in models.names() if models.get(n).linear_split is not None])
 def test_the_linear_split_is_the_drift_and_the_law_bound_holds_at_every_sampled_state(name):
     """f(x) = f(0) + A x + r(x) with r in remainder_box at sampled states, A the Jacobian at hover; and where
