@@ -56,13 +56,13 @@ def test_a_models_blocks_are_independent_subsystems(name):
     assert states == list(range(model.n)) and inputs == list(range(model.m))
     rng = np.random.default_rng(6)
     for x in rng.normal(0.0, 0.5, (50, model.n)):
-        for S, I in model.blocks:
-            others = [i for i in range(model.n) if i not in S]
+        for rows, own in model.blocks:
+            others = [i for i in range(model.n) if i not in rows]
             y = x.copy()
             y[others] = rng.normal(0.0, 0.5, len(others))
-            assert np.allclose(model.f(x)[list(S)], model.f(y)[list(S)])
-            assert np.allclose(model.g(x)[list(S)], model.g(y)[list(S)])
-            assert np.all(model.g(x)[np.ix_(S, [i for i in range(model.m) if i not in I])] == 0)
+            assert np.allclose(model.f(x)[list(rows)], model.f(y)[list(rows)])
+            assert np.allclose(model.g(x)[list(rows)], model.g(y)[list(rows)])
+            assert np.all(model.g(x)[np.ix_(rows, [i for i in range(model.m) if i not in own])] == 0)
 
 
 @pytest.mark.parametrize('name', [n for n in models.names() if models.get(n).linear_split is not None])
