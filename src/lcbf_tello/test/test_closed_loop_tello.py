@@ -77,6 +77,9 @@ def test_the_tello_link_down_for_a_second_hovers_the_drone_and_the_flight_resume
           f"the emulator's hover, {speed[1]:.2f} m/s 0.3-0.5 s after; "
           f"{bridge_log.count('link lost')} 'link lost' report(s)")
     assert code == 0 and summary['reached_goal'] and not summary['collided']
-    assert emulator_log.count('rc timeout: hover') == 1
+    # In flight: up to the last rc.  After it, the bridge's shutdown sends rc 0 0 0 0 and land over the same
+    # 10% loss, and the emulator may time out once more before the land arrives (seen once in a fresh clone).
+    in_flight = emulator_log[:list(re.finditer(r'^\S+ rc -?\d', emulator_log, re.M))[-1].start()]
+    assert in_flight.count('rc timeout: hover') == 1
     assert speed[1] < 0.7 * speed[0] + 0.02          # v decays as exp(-t / 0.5 s): 0.45x; held sticks: 1x
     assert bridge_log.count('link lost') == 1
