@@ -82,4 +82,7 @@ def test_the_tello_link_down_for_a_second_hovers_the_drone_and_the_flight_resume
     in_flight = emulator_log[:list(re.finditer(r'^\S+ rc -?\d', emulator_log, re.M))[-1].start()]
     assert in_flight.count('rc timeout: hover') == 1
     assert speed[1] < 0.7 * speed[0] + 0.02          # v decays as exp(-t / 0.5 s): 0.45x; held sticks: 1x
-    assert bridge_log.count('link lost') == 1
+    # After take-off: on a slow start the bridge may also report the link before the emulator's first state.
+    takeoff = float(next(line.split()[0] for line in emulator_log.splitlines() if line.endswith(' takeoff')))
+    lost = [float(t) for t in re.findall(r'\[(\d+\.\d+)\] \[tello_bridge\]: link lost', bridge_log)]
+    assert sum(t > takeoff for t in lost) == 1, lost
