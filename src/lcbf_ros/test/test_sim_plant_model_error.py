@@ -31,4 +31,5 @@ def test_a_plant_with_model_error_drifts_off_the_hover_that_holds_the_model(doma
     assert np.allclose(at_rest[[1, 5, 9]], 0.0, atol=1e-9)
     drifted = hover_for_a_second(domain_id, model_error_seed=3, **params)
     assert np.linalg.norm(drifted[[1, 5, 9]]) > 0.05
-    assert np.array_equal(drifted, hover_for_a_second(domain_id, model_error_seed=3, **params))    # seeded
+    again = hover_for_a_second(domain_id, model_error_seed=3, **params)      # seeded: the same draw
+    assert np.allclose(drifted, again, atol=0.02)        # a tick integrates the wall time passed: 10 or 11 steps
