@@ -242,6 +242,9 @@ def main(argv=None):
     parser.add_argument('--budget', type=int, default=MAX_BOXES, help='boxes per block before "undecided"')
     parser.add_argument('--largest', action='store_true', help='also the largest certified b up to the given one')
     args = parser.parse_args(argv)
+    if not (0 <= args.beta < float('inf')) or args.budget < 1:
+        parser.error(f'--beta must be finite and non-negative and --budget at least 1, got {args.beta} and '
+                     f'{args.budget}')
     code = 0
     for path in args.config:
         try:

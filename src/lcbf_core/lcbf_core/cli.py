@@ -89,8 +89,8 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     gust = sim['gust'] if gust is None else gust
     if duration <= 0 or noise < 0 or delay < 0:
         raise ConfigError('--duration must be positive, --noise and --delay non-negative')
-    if not (0 <= mismatch < 1 and gust >= 0):
-        raise ConfigError(f'--mismatch must be in [0, 1) and --gust non-negative, got {mismatch} and {gust}')
+    if not (0 <= mismatch < 1 and 0 <= gust < float('inf')):
+        raise ConfigError(f'--mismatch must be in [0, 1) and --gust finite and non-negative, got {mismatch} and {gust}')
     if unknown and method != 'lcbf':
         raise ConfigError('--unknown flies the lcbf filter only: the baselines take no map updates')
     if (config['map_server']['moving_count'] or world.moving is not None) and method != 'lcbf':

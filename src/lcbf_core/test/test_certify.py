@@ -158,3 +158,6 @@ def test_lcbf_check_undecided_and_bad_config(tmp_path, capsys):
     bad.write_text('safety_filter:\n  ros__parameters:\n    b: -1.0\n')
     assert certify.main(['--config', str(bad)]) == certify.BAD_CONFIG
     assert 'error' in capsys.readouterr().err
+    for option in (['--beta', 'nan'], ['--budget', '0']):
+        with pytest.raises(SystemExit):
+            certify.main(['--config', os.path.join(CONFIG, 'velocity_sim.yaml'), *option])

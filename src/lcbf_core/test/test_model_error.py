@@ -64,3 +64,7 @@ def test_lcbf_sim_flies_the_plant_with_its_error_and_records_the_draw(tmp_path):
     assert set(gust['model_error']['factors'].values()) == {1.0}
     for x in (x_mismatch, x_gust):
         assert np.linalg.norm(x[[0, 2]] - x_clean[[0, 2]]) > 0.01
+
+
+def test_lcbf_sim_refuses_an_infinite_gust(tmp_path):
+    assert cli.main(['--config', CONFIG, '--gust', 'inf', '--duration', '1', '--out', str(tmp_path)]) == 2
