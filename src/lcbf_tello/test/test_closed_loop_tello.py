@@ -71,17 +71,19 @@ def test_the_tello_link_down_for_a_second_hovers_the_drone_and_the_flight_resume
     track = np.loadtxt(out / 'emulator_track.txt', ndmin=2)
     hover = float(next(line.split()[0] for line in emulator_log.splitlines() if 'rc timeout: hover' in line))
     before = track[(track[:, 0] > hover - 0.5) & (track[:, 0] <= hover)]
-    after = track[(track[:, 0] > hover + 0.3) & (track[:, 0] <= hover + 0.5)]
+    after = track[(track[:, 0] > hover + 0.2) & (track[:, 0] <= hover + 0.6)]
+    # The track is written at 10 Hz after each state, so under load a 0.2 s window held one row (a fresh clone).
+    assert len(before) >= 2 and len(after) >= 2, (before, after)
     speed = [np.linalg.norm(np.diff(part[[0, -1], 1:], axis=0)) / np.ptp(part[:, 0]) for part in (before, after)]
     print(f"tello link down 1 s: {summary['time_to_goal_s']} s to the goal; the drone at {speed[0]:.2f} m/s before "
-          f"the emulator's hover, {speed[1]:.2f} m/s 0.3-0.5 s after; "
+          f"the emulator's hover, {speed[1]:.2f} m/s 0.2-0.6 s after; "
           f"{bridge_log.count('link lost')} 'link lost' report(s)")
     assert code == 0 and summary['reached_goal'] and not summary['collided']
     # In flight: up to the last rc.  After it, the bridge's shutdown sends rc 0 0 0 0 and land over the same
     # 10% loss, and the emulator may time out once more before the land arrives (seen once in a fresh clone).
     in_flight = emulator_log[:list(re.finditer(r'^\S+ rc -?\d', emulator_log, re.M))[-1].start()]
     assert in_flight.count('rc timeout: hover') == 1
-    assert speed[1] < 0.7 * speed[0] + 0.02          # v decays as exp(-t / 0.5 s): 0.45x; held sticks: 1x
+    assert speed[1] < 0.7 * speed[0] + 0.02          # v decays as exp(-t / 0.5 s): 0.46x on average; held: 1x
     # After take-off: on a slow start the bridge may also report the link before the emulator's first state.
     takeoff = float(next(line.split()[0] for line in emulator_log.splitlines() if line.endswith(' takeoff')))
     lost = [float(t) for t in re.findall(r'\[(\d+\.\d+)\] \[tello_bridge\]: link lost', bridge_log)]
