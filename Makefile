@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 # What a user's shell has after `source install/setup.bash`: the installed packages, not the sources.
 INSTALLED := env -u PYTHONPATH bash -c '. install/setup.bash && exec "$$0" "$$@"'
 
-.PHONY: setup build test bench demo demo-tello demo-unknown sim reproduce navigation campaign unknown moving soak clean
+.PHONY: setup build test bench demo demo-tello demo-unknown sim reproduce navigation campaign unknown moving soak certificates clean
 
 setup: $(STAMP)
 
@@ -40,6 +40,13 @@ reproduce: setup
 
 navigation: setup
 	$(PY) scripts/navigation.py
+
+# The certificates of b shipped with lcbf_core (the start-up check reads them): rerun after changing a config's
+# model, constants, lqr_q_diag, lqr_r_diag or b, a model's equations or certify.py.
+certificates: setup
+	rm -f src/lcbf_core/lcbf_core/certificates.json
+	$(PY) -m lcbf_core.certificates --cache src/lcbf_core/lcbf_core/certificates.json --config config/*.yaml; \
+	rc=$$?; [ $$rc -le 2 ] || exit $$rc      # every verdict is recorded; 3: a bad file
 
 campaign: setup
 	$(PY) scripts/campaign.py

@@ -2,6 +2,7 @@
 import itertools
 import os
 import pathlib
+import tempfile
 
 import pytest
 import yaml
@@ -10,6 +11,8 @@ from lcbf_ros.processes import SUITE, sourced_environment, start_nodes, stop_nod
 
 ROOT = pathlib.Path(__file__).resolve().parent
 INSTALL = ROOT / 'install'
+# The certificates of b the tests' nodes and lcbf-sim read: the shipped ones and this run's, never the user's.
+os.environ['LCBF_CERTIFICATES'] = os.path.join(tempfile.mkdtemp(prefix='lcbf-certificates-'), 'certificates.json')
 _domains = itertools.count(int(os.environ.get('LCBF_TEST_DOMAIN_BASE', '60')) + os.getpid() % 40)
 
 
@@ -53,6 +56,18 @@ def launch(node_env, tmp_path):
 SMALL_MAP = {'bounds': {'min': [0, 0, 0], 'max': [10, 10, 10]},
              'obstacles': [{'center': [5, 5, 5], 'size': 2.0}, {'center': [3, 7, 4], 'size': 2.0},
                            {'center': [7, 3, 6], 'size': 2.0}, {'center': [5, 5, 8.5], 'size': 2.0}]}
+
+
+@pytest.fixture
+def any_namespace(tmp_path):
+    """any_namespace(config) -> a copy of parameter file `config` with every section keyed /**/<node>
+    (docs/nodes.md): a bare `safety_filter:` key reaches the node in the root namespace only."""
+    def rewrite(config):
+        sections = yaml.safe_load(pathlib.Path(config).read_text())
+        path = tmp_path / f'any_namespace_{pathlib.Path(config).name}'
+        path.write_text(yaml.safe_dump({f'/**/{name}': body for name, body in sections.items()}))
+        return path
+    return rewrite
 
 
 @pytest.fixture

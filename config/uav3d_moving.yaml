@@ -22,6 +22,10 @@ safety_filter:
   ros__parameters:
     model: uav10
     b: 1.5
+    # Table I's b with Q = R = I is refuted by its certificate of eq. (9) (lcbf-check: a 2.2 rad tilt in the
+    # level set where no input decreases V). Weights that certify it exist but fly worse under delay
+    # (docs/lcbf-sim.md), so this config flies it as the paper does, with the counter-example logged.
+    uncertified_b: warn
     dq: 0.2
     robot_radius: 0.2
     gamma: 20.0

@@ -10,7 +10,8 @@ prediction (measurement_weight 0.3) and enforces the condition with a noise marg
 docs/results/campaign.md, .json and campaign.png; exits 1 unless there are 0 collisions in every band
 (the estimator off included), h_true_min >= 0 in every noise-free run, and the 30 ms / 0.02 band's worst
 h_true_min is 5x closer to zero with the observer than off.  The model-error bands are measured, not gated:
-the filter has no margin for model error yet, so its guarantee does not cover them.
+they fly the filter without its margin for model error (disturbance_bound 0), which the guarantee does not
+cover; the margin's own figures are in docs/safety.md, not yet bands of this campaign.
 """
 import json
 import os

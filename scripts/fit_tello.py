@@ -8,7 +8,8 @@ velocity on /odom.  Between two /odom samples dt apart, with u held, exactly
 and (gain, tau) minimise the squared error of that prediction: one pair shared by x and y, one
 for z.  Prints model_constants for config/tello_hw.yaml: the four fitted constants, and stick_max, the
 stick box the filter may use, which a flight cannot reveal: it is taken as given (--stick-max) and printed
-apart as such.
+apart as such.  Then the residual: the largest acceleration the fitted model does not explain (each step's
+prediction error over its dt), the safety_filter's disturbance_bound that covers it.
 """
 import argparse
 import sys
@@ -59,8 +60,14 @@ def fit(t_odom, v, t_cmd, u):
     stacked = fit_axis(np.r_[dt[ok], dt[ok]], np.r_[v[:-1][ok, 0], v[:-1][ok, 1]],
                        np.r_[v[1:][ok, 0], v[1:][ok, 1]], np.r_[held[ok, 0], held[ok, 1]])
     z = fit_axis(dt[ok], v[:-1][ok, 2], v[1:][ok, 2], held[ok, 2])
+    # What the fitted model leaves unexplained, as an acceleration: the prediction's error over each step / dt.
+    gain, tau = np.array([stacked[0], stacked[0], z[0]]), np.array([stacked[1], stacked[1], z[1]])
+    a = np.exp(-dt[ok, None] / tau)
+    error = v[1:][ok] - (a * v[:-1][ok] + gain * (1 - a) * held[ok])
+    accel = np.linalg.norm(error, axis=1) / dt[ok]
     return {'gain_xy': stacked[0], 'tau_xy': stacked[1], 'rms_xy': stacked[2],
-            'gain_z': z[0], 'tau_z': z[1], 'rms_z': z[2]}
+            'gain_z': z[0], 'tau_z': z[1], 'rms_z': z[2],
+            'accel_p99': float(np.percentile(accel, 99)), 'accel_max': float(accel.max())}
 
 
 def main(argv=None):
@@ -76,6 +83,8 @@ def main(argv=None):
         return 2
     print(f"gain_xy {r['gain_xy']:.3f} m/s, tau_xy {r['tau_xy']:.3f} s (rms {r['rms_xy']:.3f} m/s); "
           f"gain_z {r['gain_z']:.3f} m/s, tau_z {r['tau_z']:.3f} s (rms {r['rms_z']:.3f} m/s)")
+    print(f"unmodelled acceleration, |prediction error| / dt: p99 {r['accel_p99']:.3f}, max {r['accel_max']:.3f} "
+          f"m/s^2 (measurement noise counts in it): safety_filter's disturbance_bound: {r['accel_max']:.3f}")
     print(f"fitted: gain_xy, gain_z, tau_xy, tau_z; given, not fitted: stick_max {args.stick_max} (--stick-max)")
     print(f"model_constants: [{r['gain_xy']:.3f}, {r['gain_z']:.3f}, {r['tau_xy']:.3f}, {r['tau_z']:.3f}, "
           f"{args.stick_max}]")

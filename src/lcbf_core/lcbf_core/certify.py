@@ -31,10 +31,8 @@ A model's independent blocks (its axes, Model.blocks) are certified one at a tim
 them: V and its decrease are sums over the blocks, so (9) on every block's own ellipsoid V_B <= b holds if
 and only if it holds on the whole (a state with one block alone non-zero is in both).
 """
-import argparse
 import heapq
 import itertools
-import sys
 import time
 from typing import NamedTuple, Optional
 
@@ -217,10 +215,6 @@ def largest_b(model, P, b_max, R=None, beta=BETA, core=CORE, budget=MAX_BOXES, s
     return lo, best
 
 
-EXIT = {'certified': 0, 'refuted': 1, 'undecided': 2}
-BAD_CONFIG = 3
-
-
 def describe(model, cert):
     """The verdict in a line, and for a refuted b the counter-example state by name."""
     line = (f'{model.name}: b = {cert.b:g}: {cert.verdict} (dV/dt <= -{cert.beta:g} V on {CORE:g} b <= V <= b; '
@@ -230,37 +224,3 @@ def describe(model, cert):
         line += (f'\n  at x = [{state}] no input in the box gives dV/dt <= -beta V '
                  f'(min over the box of dV/dt + beta V = {cert.decrease:.4g})')
     return line
-
-
-def main(argv=None):
-    """lcbf-check: certify the safety_filter section's b, eq. (9), for each parameter file."""
-    from .factory import model_and_clf
-    from .params import ConfigError, load_config
-    parser = argparse.ArgumentParser(prog='lcbf-check', description=main.__doc__.split(': ', 1)[1])
-    parser.add_argument('--config', nargs='+', required=True, help='ROS 2 parameter file(s)')
-    parser.add_argument('--beta', type=float, default=BETA, help='the decrease asked for, dV/dt <= -beta V (1/s)')
-    parser.add_argument('--budget', type=int, default=MAX_BOXES, help='boxes per block before "undecided"')
-    parser.add_argument('--largest', action='store_true', help='also the largest certified b up to the given one')
-    args = parser.parse_args(argv)
-    if not (0 <= args.beta < float('inf')) or args.budget < 1:
-        parser.error(f'--beta must be finite and non-negative and --budget at least 1, got {args.beta} and '
-                     f'{args.budget}')
-    code = 0
-    for path in args.config:
-        try:
-            section = load_config(path)['safety_filter']
-            model, P, R = model_and_clf(section)
-        except (ConfigError, ValueError) as e:
-            print(f'lcbf-check: error: {e}', file=sys.stderr)
-            return BAD_CONFIG
-        cert = certify(model, P, section['b'], R, args.beta, budget=args.budget)
-        print(f'{path}: safety_filter: {describe(model, cert)}')
-        if args.largest and cert.verdict != 'certified':
-            b, best = largest_b(model, P, section['b'], R, args.beta, budget=args.budget)
-            print(f'  largest certified b: {b:g}' + (f' ({best.seconds:.1f} s)' if best else ''))
-        code = max(code, EXIT[cert.verdict])
-    return code
-
-
-if __name__ == '__main__':
-    sys.exit(main())

@@ -77,22 +77,26 @@ def schur_complement(P, T) -> np.ndarray:
     return 0.5 * (M + M.T)
 
 
-def decrease_violations(model, P, b, samples=20000, seed=0) -> float:
-    """Sampled check of F(b) < 0, eq. (9): the fraction of states with V(x) <= b where no input
-    in the box makes V decrease (min over u of dV/dx (f + g u) > 0).
+def non_decreasing_states(model, P, b, samples=20000, seed=0) -> np.ndarray:
+    """Sampled check of F(b) < 0, eq. (9): the states, of `samples` drawn uniformly from the ellipsoid
+    V(x) <= b, where no input in the box makes V decrease (min over u of dV/dx (f + g u) > 0), (count, n).
 
-    0.0 means no counter-example among `samples` states drawn uniformly from the ellipsoid; it is
-    evidence for b, not the branch-and-bound proof the paper cites.
+    Each one refutes b; none is evidence for b, not the branch-and-bound proof the paper cites (certify.py).
     """
     rng = np.random.default_rng(seed)
     L = np.linalg.cholesky(P)
     z = rng.normal(size=(samples, model.n))
     z *= (rng.uniform(size=(samples, 1)) ** (1 / model.n)) / np.linalg.norm(z, axis=1, keepdims=True)
     X = np.linalg.solve(L.T, np.sqrt(2 * b) * z.T).T          # 0.5 x'Px <= b
-    bad = 0
+    bad = []
     for x in X:
         grad = P @ x
         lg = grad @ model.g(x)
         best = np.where(lg > 0, model.u_min, model.u_max)     # minimises the linear term
-        bad += grad @ model.f(x) + lg @ best > 0
-    return bad / samples
+        bad.append(grad @ model.f(x) + lg @ best > 0)
+    return X[np.array(bad, bool)]
+
+
+def decrease_violations(model, P, b, samples=20000, seed=0) -> float:
+    """The fraction of non_decreasing_states among `samples`: 0.0 is evidence for b, not the proof."""
+    return len(non_decreasing_states(model, P, b, samples, seed)) / samples

@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 
+from .certificates import check_at_start
 from .factory import (
     make_baseline,
     make_filter,
@@ -76,11 +77,12 @@ def make_safety(method, config, world):
 
 
 def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noise=None, delay=None,
-             progress=None, unknown=False, frozen=False, mismatch=None, gust=None):
+             progress=None, unknown=False, frozen=False, mismatch=None, gust=None, check_b=False):
     """One scenario from a loaded config: returns (model, ScenarioResult).  unknown: the filter and the planner
     know only what the simulated sensor has shown them of `world`.  The map_server section's moving_* add
     moving cubes, told every moving_period as velocities (frozen: as static cubes where they are).
-    mismatch, gust (default: sim_plant's): the plant's model error (model_error.py), seeded by `seed`."""
+    mismatch, gust (default: sim_plant's): the plant's model error (model_error.py), seeded by `seed`.  check_b:
+    the start-up check of b (certificates.py), as lcbf-sim does it; ConfigError when b is refuted and refused."""
     sim, scen = config['sim_plant'], config['lcbf_sim']
     duration = scen['duration'] if duration is None else duration
     noise = sim['noise'] if noise is None else noise
@@ -110,6 +112,9 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     if planner.clearance_used < config['planner']['plan_clearance']:
         print(f"lcbf-sim: no route at plan_clearance {config['planner']['plan_clearance']} m: flying one at "
               f'{planner.clearance_used} m', file=sys.stderr)
+    if check_b and method == 'lcbf':       # the baselines have no b
+        level, message = check_at_start(config['safety_filter'], 'safety_filter')
+        print(f"lcbf-sim: {'' if level == 'info' else level + ': '}{message}", file=sys.stderr)
     planner.set_goal(goal)         # the flight plans from the state it measures, as the planner node does
     plant, gusts, model_error = plant_with_error(planner.model, mismatch, gust, seed)
     result = run_scenario(planner.model, world, safety, planner, start, goal, duration,
@@ -146,7 +151,7 @@ def run(args):
     config['map_server'] = section_values('map_server', dict(config['map_server'], **given), 'lcbf-sim')
     progress = print_progress if sys.stderr.isatty() else None
     model, result = simulate(config, world, start, goal, seed, args.method, args.duration, args.noise,
-                             args.delay, progress, args.unknown, args.frozen, args.mismatch, args.gust)
+                             args.delay, progress, args.unknown, args.frozen, args.mismatch, args.gust, check_b=True)
     if progress:
         print(file=sys.stderr)
     return write_run(args.out, model, world, result, start, goal, title=f'{args.method}, seed {seed}')

@@ -64,7 +64,8 @@ def make_filter(config, world, clf_of_model=None):
                              dt_min=f['dt_min'], qp_solver=f['qp_solver'], R=R,
                              enforce_over_hold=f['enforce_over_hold'], compensate_delay=f['compensate_delay'],
                              measurement_weight=f['measurement_weight'], noise_margin=f['noise_margin'],
-                             moving_horizon=f['moving_horizon'], step_budget=f['step_budget'])
+                             moving_horizon=f['moving_horizon'], step_budget=f['step_budget'],
+                             disturbance_bound=f['disturbance_bound'])
 
 
 def make_planner(config, world, seed=None):

@@ -18,6 +18,7 @@ from .checks import non_negative, positive
 from .dcache import DCache
 from .estimator import StateEstimator
 from .lattice import Lattice
+from .model_error import disturbance
 from .moving import MovingMargin
 from .qp import make_solver
 from .sim import rk4_step
@@ -69,7 +70,10 @@ class LyapunovCBFFilter:
     period dt; compensate_delay, measurement_weight: the StateEstimator's; noise_margin kappa: the
     condition is enforced on h_j - kappa sigma_h, sigma_h the std. dev. of h_j's error from the state
     estimate's (docs/safety.md).  moving_horizon: moving cubes (set_moving) are inflated by how far
-    they go in this time (docs/moving.md).  step_budget (ms, 0: none): a switch spends about this long at most
+    they go in this time (docs/moving.md).  disturbance_bound A (m/s^2): the condition holds under any
+    unmodelled acceleration of norm up to A, input-to-state safe: (18) is tightened by A |dV/dv| (v the
+    velocity states, Cauchy-Schwarz) and the hold by the drift that acceleration makes over the period
+    (docs/safety.md).  step_budget (ms, 0: none): a switch spends about this long at most
     computing D(q) of points not cached (the lowest V(x - Tq) first); the others wait for later steps, and
     meanwhile cannot be chosen, while the active q_j, whose h_j stays a valid CBF, is kept (docs/speed.md).
     """
@@ -77,7 +81,7 @@ class LyapunovCBFFilter:
     def __init__(self, model, P, world, b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3,
                  switch_period=0.01, dt_min=1e-3, qp_solver='closed_form', R=None, enforce_over_hold=True,
                  compensate_delay=True, measurement_weight=1.0, noise_margin=0.0, moving_horizon=0.6,
-                 step_budget=0.0):
+                 step_budget=0.0, disturbance_bound=0.0):
         self.model = model
         self.b = positive('b', b)
         self.dq = positive('dq', dq)
@@ -95,6 +99,8 @@ class LyapunovCBFFilter:
             raise ValueError(f'enforce_over_hold needs gamma * switch_period < 1, got {gamma} * {switch_period}')
         self.enforce_over_hold = bool(enforce_over_hold)
         self.noise_margin = non_negative('noise_margin', noise_margin)
+        self.disturbance_bound = non_negative('disturbance_bound', disturbance_bound)
+        self.velocity_rows = np.flatnonzero(disturbance(model, np.ones(model.k)))     # where an acceleration enters
         self.step_budget = non_negative('step_budget', step_budget) * 1e-3          # s
         self.estimator = StateEstimator(model, compensate_delay, measurement_weight, track_error=noise_margin > 0)
         P = np.asarray(P, dtype=float)
@@ -219,47 +225,52 @@ class LyapunovCBFFilter:
         return self._output(u, D - clf_at_x[0], status, switched, residual)
 
     def _clf_at(self, x, q):
-        """(V(x - Tq), Lf V, Lg h = -Lg V, kappa sigma_h) at x for the CBF at q: the part of (18) that does not
-        depend on D, shared (as is the QP's solve, for the same nominal and Lg h) when (18) is solved for the
-        moving cubes' D and then the static one's."""
+        """(V(x - Tq), Lf V, Lg h = -Lg V, kappa sigma_h, (|dV/dv|, |dV/dp|)) at x for the CBF at q: the part of
+        (18) that does not depend on D, shared (as is the QP's solve, for the same nominal and Lg h) when (18) is
+        solved for the moving cubes' D and then the static one's."""
         Py = self.P @ (x - self.T @ q)
         noise = self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance())) \
             if self.noise_margin else 0.0
-        return self.lattice.V_at(x, q), float(Py @ self.model.f(x)), -(Py @ self.model.g(x)), noise
+        grad = (float(np.linalg.norm(Py[self.velocity_rows])), float(np.linalg.norm(Py[self.T.any(axis=1)]))) \
+            if self.disturbance_bound else (0.0, 0.0)
+        return self.lattice.V_at(x, q), float(Py @ self.model.f(x)), -(Py @ self.model.g(x)), noise, grad
 
     def _enforce(self, x, q, D, D_rate, D_next, clf_at_x, solve):
         """(u, (18)'s residual, status) of (18) for h = D - V(x - Tq) (10) with dD/dt = D_rate, and of the hold with
         D_next() one switch period ahead; None when (18) or the hold leaves no input ('hold_limited' is the LQR
         law).  clf_at_x: _clf_at(x, q); solve(beta): (18) for the step's nominal and Lg h."""
-        V, LfV, a, noise = clf_at_x
+        V, LfV, a, noise, (dV_dv, dV_dp) = clf_at_x
         h = D - V                                                           # (10)
         Lf = D_rate - LfV                                                   # dD/dt: moving cubes (docs/moving.md)
         h_robust = h - noise if self.noise_margin else h
-        beta = -self.gamma * h_robust - Lf
+        A = self.disturbance_bound
+        beta = -self.gamma * h_robust - Lf + A * dV_dv                      # (18), robust to |d| <= A
         u, feasible = solve(beta)                                           # (18)
         if not feasible:
             return None
         status = OK
         if self.enforce_over_hold:
-            u, status = self._hold(x, q, h, h - h_robust, solve, a, beta, u, D_next)
+            dt = self.switch_period                                         # V's first-order drift under d
+            drift = A * (dV_dv * dt + 0.5 * dV_dp * dt * dt)
+            u, status = self._hold(x, q, h, h - h_robust, drift, solve, a, beta, u, D_next)
         if status == HOLD_LIMITED:
             if D_rate != 0.0:
                 return None
             u = clf.lqr_law(self.model, self.K_lqr, x, q)
         return u, float(a @ u + Lf + self.gamma * h), status               # (18)'s own residual
 
-    def _hold(self, x, q, h, margin, solve, a, beta, u, D_next):
-        """Keep h_j - margin >= (1 - gamma dt) (h - margin) at the model's state one switch period ahead under
-        the held u, the integrated form of (18) (docs/safety.md), by tightening (18): along the hold
-        d h_j / d(a'u) is dt to first order, so a deficit e asks for a'u larger by e / dt.  Returns (u, 'ok');
-        when no input in the box meets it, or HOLD_ITERATIONS tries do not, (None, 'hold_limited'): the caller
-        then flies the CLF's LQR law toward q_j, clipped, the fallback of an infeasible (18), which makes V fall
-        and so h rise (App. A)."""
+    def _hold(self, x, q, h, margin, drift, solve, a, beta, u, D_next):
+        """Keep h_j - margin - drift >= (1 - gamma dt) (h - margin) at the model's state one switch period ahead
+        under the held u (drift: what a bounded disturbance can take off h_j meanwhile), the integrated form of
+        (18) (docs/safety.md), by tightening (18): along the hold d h_j / d(a'u) is dt to first order, so a
+        deficit e asks for a'u larger by e / dt.  Returns (u, 'ok'); when no input in the box meets it, or
+        HOLD_ITERATIONS tries do not, (None, 'hold_limited'): the caller then flies the CLF's LQR law toward
+        q_j, clipped, the fallback of an infeasible (18), which makes V fall and so h rise (App. A)."""
         dt = self.switch_period
         D = D_next() - margin
         target = (1.0 - self.gamma * dt) * (h - margin)
         for tries in range(HOLD_ITERATIONS + 1):
-            deficit = target - (D - self.lattice.V_at(rk4_step(self.model, x, u, dt), q))
+            deficit = target - (D - drift - self.lattice.V_at(rk4_step(self.model, x, u, dt), q))
             if deficit <= 0.0:
                 return u, OK
             if tries == HOLD_ITERATIONS:

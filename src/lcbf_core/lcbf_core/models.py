@@ -358,9 +358,18 @@ def constant_names(name):
     return tuple(inspect.signature(_REGISTRY[name]).parameters)
 
 
-def from_constants(name, values=()):
-    """Model `name` with its first len(values) constants (in constant_names order) replaced."""
+def constants(name, values=()):
+    """{constant: value} of model `name`, every one of them: its defaults with the first len(values) (in
+    constant_names order) replaced."""
     keys = constant_names(name) if name in _REGISTRY else ()
     if len(values) > len(keys):
         raise ValueError(f'model_constants: {name} has {len(keys)} constants {list(keys)}, got {len(values)}')
-    return get(name, **dict(zip(keys, values)))
+    defaults = {key: p.default for key, p in inspect.signature(_REGISTRY[name]).parameters.items()}
+    return dict(defaults, **dict(zip(keys, values)))
+
+
+def from_constants(name, values=()):
+    """Model `name` with its first len(values) constants (in constant_names order) replaced."""
+    if name not in _REGISTRY:
+        return get(name)                    # the error naming the known models
+    return get(name, **constants(name, values))

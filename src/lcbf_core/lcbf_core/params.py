@@ -118,6 +118,9 @@ SECTIONS = {
               read_only=True),
         Param('lqr_r_diag', [], 'diagonal of the LQR input weight R; empty: identity', 1e-9, 1e9,
               read_only=True),
+        Param('uncertified_b', 'refuse', 'a b whose certificate of eq. (9) is refuted at start-up: refuse (the '
+              'node does not start) or warn (it flies, logging the counter-example at ERROR; docs/nodes.md)',
+              choices=('refuse', 'warn'), read_only=True),
         Param('enforce_over_hold', True, 'keep the CBF condition over the whole switch period on the '
               "model's one-period prediction, not only at its start (docs/safety.md)", read_only=True),
         Param('compensate_delay', True, 'predict the state from its stamp to now with the model and the inputs '
@@ -126,6 +129,9 @@ SECTIONS = {
               '1: the measurement as it is; lower smooths white noise (docs/safety.md)', 0.01, 1.0, read_only=True),
         Param('noise_margin', 0.0, 'enforce the CBF condition on h minus this many std. devs. of its error from '
               'the state estimate, sized from the innovations; 0: off (docs/safety.md)', 0.0, 10.0, read_only=True),
+        Param('disturbance_bound', 0.0, 'unmodelled acceleration (m/s^2, a norm) the CBF condition is robust to: '
+              "(18) tightened by it times |dV/dv|, the hold by its drift; set it from the model's fit residual "
+              '(scripts/fit_tello.py); 0: off (docs/safety.md)', 0.0, 50.0, read_only=True),
         Param('moving_horizon', 0.6, 'moving cubes are inflated by how far they go in this time (s), a buffer for '
               'the steps where no input meets the condition with dD/dt (docs/moving.md)', 0.0, 10.0, read_only=True),
         Param('state_timeout', 0.05, 'state older than this is stale: fallback (s)', 1e-3, 10.0),

@@ -4,7 +4,7 @@ import os
 import numpy as np
 import pytest
 
-from lcbf_core import certify, clf, models
+from lcbf_core import certificates, certify, clf, models
 from lcbf_core.factory import model_and_clf
 from lcbf_core.params import load_config
 
@@ -126,6 +126,13 @@ def test_the_uav_shipped_b_is_refuted_by_a_state_that_really_has_no_decreasing_i
     assert min_decrease(model, P, x) == pytest.approx(cert.decrease, rel=1e-6)     # the corner is the minimiser
 
 
+def test_the_uav_weights_docs_give_certify_table_ones_b():
+    """docs/lcbf-sim.md's lqr_q_diag and lqr_r_diag for uav10: b 1.5 certified (not shipped: they fly worse)."""
+    model = models.uav10()
+    Q, R = np.diag([1.0, 0.01, 100.0, 0.01] * 2 + [1.0, 1.0]), np.diag([300.0, 300.0, 1.0])
+    assert certify.certify(model, clf.lqr(model, Q, R), 1.5, R).verdict == 'certified'
+
+
 def test_a_budget_too_small_is_undecided_and_a_coupled_P_is_one_block():
     model, P, R, b = shipped('velocity_sim')
     assert certify.certify(model, P, b, R, budget=5).verdict == 'undecided'
@@ -145,7 +152,7 @@ def test_the_largest_certified_b_is_below_a_refuted_one():
 
 @pytest.mark.parametrize('config, code', [('tello_hw', 0), ('uav3d_sim', 1)])
 def test_lcbf_check_exit_codes(config, code, capsys):
-    assert certify.main(['--config', os.path.join(CONFIG, f'{config}.yaml')]) == code
+    assert certificates.main(['--config', os.path.join(CONFIG, f'{config}.yaml')]) == code
     out = capsys.readouterr().out
     assert ('certified' if code == 0 else 'refuted') in out
     if code == 1:
@@ -153,11 +160,11 @@ def test_lcbf_check_exit_codes(config, code, capsys):
 
 
 def test_lcbf_check_undecided_and_bad_config(tmp_path, capsys):
-    assert certify.main(['--config', os.path.join(CONFIG, 'velocity_sim.yaml'), '--budget', '5']) == 2
+    assert certificates.main(['--config', os.path.join(CONFIG, 'velocity_sim.yaml'), '--budget', '5']) == 2
     bad = tmp_path / 'bad.yaml'
     bad.write_text('safety_filter:\n  ros__parameters:\n    b: -1.0\n')
-    assert certify.main(['--config', str(bad)]) == certify.BAD_CONFIG
+    assert certificates.main(['--config', str(bad)]) == certificates.BAD_CONFIG
     assert 'error' in capsys.readouterr().err
     for option in (['--beta', 'nan'], ['--budget', '0']):
         with pytest.raises(SystemExit):
-            certify.main(['--config', os.path.join(CONFIG, 'velocity_sim.yaml'), *option])
+            certificates.main(['--config', os.path.join(CONFIG, 'velocity_sim.yaml'), *option])

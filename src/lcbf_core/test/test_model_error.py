@@ -68,3 +68,36 @@ def test_lcbf_sim_flies_the_plant_with_its_error_and_records_the_draw(tmp_path):
 
 def test_lcbf_sim_refuses_an_infinite_gust(tmp_path):
     assert cli.main(['--config', CONFIG, '--gust', 'inf', '--duration', '1', '--out', str(tmp_path)]) == 2
+
+
+@pytest.mark.parametrize('name', ['uav10', 'planar_two_rotor', 'tello_translational'])
+def test_the_disturbance_bound_keeps_the_condition_under_every_acceleration_within_it(name):
+    """The robust (18) against its slow reference: at the filter's output, Lf h + Lg h u + gamma h + dh/dx d
+    >= 0 for every sampled acceleration d of norm up to A (500 directions, and the worst one), at random
+    states near a cube and random nominals; without the bound some outputs leave it below zero."""
+    from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
+    model = models.get(name)
+    P = clf.lqr(model)
+    k, A = model.k, 1.0
+    velocity = [i + 1 for i in model.position_index]
+    world = CubeWorld([[3.0] + [1.0] * (k - 1)], [2.0])
+    rng = np.random.default_rng(3)
+    directions = rng.normal(size=(500, k))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    worst = {0.0: [], A: []}
+    for _ in range(60):
+        x = model.equilibrium(np.r_[rng.uniform(0.5, 1.2), np.full(k - 1, 1.0)])
+        x[velocity] += rng.normal(0.0, 0.5, k)
+        u_nom = rng.uniform(model.u_min, model.u_max)
+        for bound in worst:
+            filt = LyapunovCBFFilter(model, P, world, enforce_over_hold=False, disturbance_bound=bound)
+            out = filt.step(0.0, x, u_nom)
+            if out.status != 'ok':
+                continue
+            grad_h = -(P @ (x - model.T @ (filt.active * filt.dq)))
+            rate = grad_h @ model.dynamics(x, out.u) + filt.gamma * out.h
+            kicks = [grad_h @ disturbance(model, A * d) for d in directions]
+            kicks.append(-A * np.linalg.norm(grad_h[velocity]))                    # the worst direction
+            worst[bound].append(rate + min(kicks))
+    assert len(worst[A]) >= 20 and min(worst[A]) >= -1e-9
+    assert min(worst[0.0]) < 0

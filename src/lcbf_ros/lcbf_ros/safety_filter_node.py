@@ -28,6 +28,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
+from lcbf_core.certificates import check_at_start
 from lcbf_core.factory import make_filter, model_and_clf, walled
 from lcbf_core.params import check_hold
 
@@ -56,6 +57,8 @@ class SafetyFilterNode(Node):
         check_hold(self.params, self.get_name())
         self.clf = model_and_clf(self.params)       # checks the model and the CLF weights now, not at the map
         self.model = self.clf[0]
+        level, message = check_at_start(self.params, self.get_name())      # ConfigError: b refuted, not flown
+        getattr(self.get_logger(), level)(message)
         self.filter = None
         self.x = self.x_time = self.x_stamp = None
         self.yaw = 0.0

@@ -6,6 +6,7 @@ import pytest
 import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.context import Context
+from rclpy.parameter import Parameter
 
 from lcbf_ros.safety_filter_node import FILL_AFTER, SafetyFilterNode
 
@@ -14,7 +15,8 @@ from lcbf_ros.safety_filter_node import FILL_AFTER, SafetyFilterNode
 def node(domain_id):
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id)
-    node = SafetyFilterNode(context=ctx)
+    # The defaults' b (Table I's, Q = R = I) is refuted: flown here, as the uav3d configs do.
+    node = SafetyFilterNode(context=ctx, parameter_overrides=[Parameter('uncertified_b', value='warn')])
     yield node
     node.destroy_node()
     rclpy.try_shutdown(context=ctx)

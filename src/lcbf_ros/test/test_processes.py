@@ -143,6 +143,8 @@ def test_late_subscriber_still_gets_the_map(suite):
 @pytest.mark.parametrize('node, args, message', [
     ('safety_filter', ['-p', 'b:=-1.0'], 'b'),
     ('safety_filter', ['-p', 'qp_solver:=osqp'], 'qp_solver'),
+    # the defaults: uav10, Table I's b 1.5, Q = R = I, refuted by eq. (9)'s certificate, uncertified_b refuse
+    ('safety_filter', [], 'b = 1.5 is refuted by its certificate'),
     ('planner', ['-p', 'grid_cell:=0.0'], 'grid_cell'),
     ('map_server', ['-p', 'map_file:=/no/such/map.yaml'], '/no/such/map.yaml'),
     ('sim_plant', ['-p', 'start:=[1.0]'], 'start'),
@@ -338,17 +340,19 @@ def test_merge_install_installs_the_configs_too(tmp_path):
 
 
 @pytest.mark.timing
-def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch, domain_id, tmp_path):
+def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, any_namespace, launch, domain_id,
+                                                            tmp_path):
     """Two suites on one graph, each flying to its goal: each robot closes 2 m on its goal while its
     cmd/safe keeps 70-105 Hz (eight nodes and the probe on two cores; one suite's 95-105 Hz is asserted by
-    test_cmd_safe_rate_and_fallback_when_the_plant_dies)."""
+    test_cmd_safe_rate_and_fallback_when_the_plant_dies).  The file's sections keyed /**/<node>: a bare key
+    reaches the root namespace only, and the nodes would fly their defaults (the filter refuses those)."""
     from geometry_msgs.msg import PoseStamped
     # The planners at 20 Hz (as a velocity source would run) leave the filters their rate: at 100 Hz they
     # starved both filters to 92 Hz here.
     slower_planner = {'planner': ['-p', 'command_period:=0.05'], 'safety_filter': ['-p', 'nominal_timeout:=0.2']}
-    procs = {}
+    procs, config = {}, any_namespace(small_config)
     for ns in ('uav1', 'uav2'):
-        suite_procs = launch(small_config, ros_args=['-r', f'__ns:=/{ns}'], extra_args=slower_planner,
+        suite_procs = launch(config, ros_args=['-r', f'__ns:=/{ns}'], extra_args=slower_planner,
                              log_dir=tmp_path / ns)
         procs.update({f'/{ns}/{name}': p for name, p in suite_procs.items()})
     probe = Probe(domain_id)

@@ -6,6 +6,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 
 from lcbf_core import models
+from lcbf_core.model_error import disturbance
 from lcbf_core.sim import rk4_step
 from lcbf_ros.commands import input_to_msg
 from lcbf_ros.conversions import state_to_odom
@@ -16,8 +17,9 @@ fit_tello = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(fit_tello)
 
 
-def fly(constants, seconds=60.0, seed=0):
-    """10 Hz /odom and 20 Hz stick commands (random, held 0.5 s) of the model with these constants."""
+def fly(constants, seconds=60.0, seed=0, gust=(0.0, 0.0, 0.0)):
+    """10 Hz /odom and 20 Hz stick commands (random, held 0.5 s) of the model with these constants, pushed by
+    a constant unmodelled acceleration `gust` (m/s^2)."""
     model = models.from_constants('tello_translational', constants)
     rng = np.random.default_rng(seed)
     x, u = model.equilibrium([2, 2, 1]), np.zeros(3)
@@ -30,7 +32,7 @@ def fly(constants, seconds=60.0, seed=0):
             cmd.append((t, u.copy()))
         if i % 100 == 0:
             odom.append((t, x.copy()))
-        x = rk4_step(model, x, u, 1e-3)
+        x = rk4_step(model, x, u, 1e-3, disturbance(model, np.array(gust)))
     return model, odom, cmd
 
 
@@ -41,6 +43,17 @@ def test_fit_recovers_the_constants():
     r = fit_tello.fit(t_odom, v, np.array([t for t, _ in cmd]), np.array([u for _, u in cmd]))
     assert abs(r['gain_xy'] - 1.3) < 0.02 and abs(r['tau_xy'] - 0.45) < 0.01
     assert abs(r['gain_z'] - 0.7) < 0.02 and abs(r['tau_z'] - 0.25) < 0.01
+    assert r['accel_max'] < 0.05                   # the model itself: nothing unexplained
+
+
+def test_the_fit_residual_is_the_unmodelled_acceleration():
+    """A constant 0.5 m/s^2 push along x that the model does not have: the residual that sets
+    disturbance_bound is about its size (a part the fitted gain and tau absorb, the fit's error added)."""
+    model, odom, cmd = fly([1.3, 0.7, 0.45, 0.25], gust=(0.5, 0.0, 0.0))
+    t_odom = np.array([t for t, _ in odom])
+    v = np.array([x[[1, 3, 5]] for _, x in odom])
+    r = fit_tello.fit(t_odom, v, np.array([t for t, _ in cmd]), np.array([u for _, u in cmd]))
+    assert 0.25 < r['accel_p99'] <= r['accel_max'] < 1.0
 
 
 def test_fit_from_an_mcap_recording(tmp_path, capsys):
