@@ -260,13 +260,18 @@ def check_hold(values, where, gamma=None):
 
 
 def load_config(path):
-    """{section: {parameter: value}} for every section of SECTIONS, from a ROS 2 parameter file."""
+    """{section: {parameter: value}} for every section of SECTIONS, from a ROS 2 parameter file; a section is
+    keyed by the node's name or /**/<name>, the key that reaches the node in any namespace (docs/nodes.md)."""
     data = read_yaml(path, 'config', ConfigError) or {}
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: expected node sections at the top level')
     config = {}
     for section in SECTIONS:
-        body = data.get(section) or {}
+        keys = [key for key in (section, f'/**/{section}') if key in data]
+        if len(keys) > 1:
+            raise ConfigError(f'{path}: both {keys[0]} and {keys[1]}: give the section once')
+        body = data[keys[0]] if keys else {}
+        body = body or {}
         given = body.get('ros__parameters', {}) if isinstance(body, dict) else None
         if not isinstance(given, dict):
             raise ConfigError(f'{path}: {section}: expected "ros__parameters:" with a mapping')

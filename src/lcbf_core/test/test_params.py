@@ -16,6 +16,20 @@ def test_shipped_configs_load(name):
     assert pathlib.Path(config['map_server']['map_file']).is_file()
 
 
+def test_a_section_keyed_for_any_namespace_loads_as_the_bare_one(tmp_path):
+    """/**/safety_filter reaches namespaced nodes (docs/nodes.md); lcbf-sim and lcbf-check read it too."""
+    sections = yaml.safe_load((CONFIG / 'planar_sim.yaml').read_text())
+    path = tmp_path / 'any_namespace.yaml'
+    path.write_text(yaml.safe_dump({f'/**/{name}': body for name, body in sections.items()}))
+    config, bare = load_config(path), load_config(CONFIG / 'planar_sim.yaml')
+    assert all(config[name] == bare[name] for name in ('safety_filter', 'planner', 'lcbf_sim'))
+    assert config['map_server']['map_file'].endswith('maps/planar_cluttered.yaml')   # relative to the file
+    both = tmp_path / 'both.yaml'
+    both.write_text(yaml.safe_dump({'planner': {}, '/**/planner': {}}))
+    with pytest.raises(ConfigError, match=r'both planner and /\*\*/planner'):
+        load_config(both)
+
+
 def write(tmp_path, node, params):
     path = tmp_path / 'c.yaml'
     path.write_text(yaml.safe_dump({node: {'ros__parameters': params}}))
