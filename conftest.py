@@ -59,26 +59,14 @@ SMALL_MAP = {'bounds': {'min': [0, 0, 0], 'max': [10, 10, 10]},
 
 
 @pytest.fixture
-def any_namespace(tmp_path):
-    """any_namespace(config) -> a copy of parameter file `config` with every section keyed /**/<node>
-    (docs/nodes.md): a bare `safety_filter:` key reaches the node in the root namespace only."""
-    def rewrite(config):
-        sections = yaml.safe_load(pathlib.Path(config).read_text())
-        path = tmp_path / f'any_namespace_{pathlib.Path(config).name}'
-        path.write_text(yaml.safe_dump({f'/**/{name}': body for name, body in sections.items()}))
-        return path
-    return rewrite
-
-
-@pytest.fixture
 def small_config(tmp_path):
     """config/uav3d_sim.yaml on a small 10 m map (absolute path), start (1.5, 1.5, 1.5)."""
     map_path = tmp_path / 'map.yaml'
     map_path.write_text(yaml.safe_dump(SMALL_MAP))
     config = yaml.safe_load((ROOT / 'config' / 'uav3d_sim.yaml').read_text())
-    config['map_server']['ros__parameters']['map_file'] = str(map_path)
-    config['sim_plant']['ros__parameters']['start'] = [1.5, 1.5, 1.5]
-    config['lcbf_sim']['ros__parameters']['goal'] = [8.5, 8.5, 8.5]
+    config['/**/map_server']['ros__parameters']['map_file'] = str(map_path)
+    config['/**/sim_plant']['ros__parameters']['start'] = [1.5, 1.5, 1.5]
+    config['/**/lcbf_sim']['ros__parameters']['goal'] = [8.5, 8.5, 8.5]
     path = tmp_path / 'config.yaml'
     path.write_text(yaml.safe_dump(config))
     return path

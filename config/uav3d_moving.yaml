@@ -1,6 +1,6 @@
 # uav3d_sim.yaml with 5 cubes of 1 m moving at 0.5 m/s among the static ones (docs/moving.md); the
 # filter takes their velocities (dD/dt), so gamma is 20: (18) binds only near h = 0 (gamma dt = 0.2 < 1).
-map_server:
+/**/map_server:
   ros__parameters:
     map_file: maps/uav3d_cluttered_a.yaml
     reveal_radius: 0.0
@@ -8,7 +8,7 @@ map_server:
     moving_speed: 0.5
     moving_size: 1.0
     moving_period: 0.1
-planner:
+/**/planner:
   ros__parameters:
     model: uav10
     grid_cell: 0.5
@@ -18,7 +18,7 @@ planner:
     goal_tolerance: 0.5
     approach_radius: 2.0
     seed: 0
-safety_filter:
+/**/safety_filter:
   ros__parameters:
     model: uav10
     b: 1.5
@@ -34,7 +34,7 @@ safety_filter:
     dt_min: 0.001
     qp_solver: closed_form
     state_timeout: 0.05
-sim_plant:
+/**/sim_plant:
   ros__parameters:
     model: uav10
     start: [2.0, 2.0, 2.0]
@@ -43,7 +43,7 @@ sim_plant:
     noise: 0.0
     delay: 0.0
     robot_radius: 0.2
-lcbf_sim:
+/**/lcbf_sim:
   ros__parameters:
     goal: [27.0, 27.0, 27.0]
     duration: 150.0

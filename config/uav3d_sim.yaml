@@ -1,10 +1,10 @@
 # Table I(b): the 10-state quadrotor (24) in a cluttered 30 x 30 x 30 m map.
 # A ROS 2 parameter file: pass it to every node (--ros-args --params-file) and to lcbf-sim --config.
-map_server:
+/**/map_server:
   ros__parameters:
     map_file: maps/uav3d_cluttered_a.yaml
     reveal_radius: 0.0
-planner:
+/**/planner:
   ros__parameters:
     model: uav10
     grid_cell: 0.5
@@ -14,7 +14,7 @@ planner:
     goal_tolerance: 0.5
     approach_radius: 2.0
     seed: 0
-safety_filter:
+/**/safety_filter:
   ros__parameters:
     model: uav10
     b: 1.5
@@ -30,7 +30,7 @@ safety_filter:
     dt_min: 0.001
     qp_solver: closed_form
     state_timeout: 0.05
-sim_plant:
+/**/sim_plant:
   ros__parameters:
     model: uav10
     start: [2.0, 2.0, 2.0]
@@ -39,7 +39,7 @@ sim_plant:
     noise: 0.0
     delay: 0.0
     robot_radius: 0.2
-lcbf_sim:
+/**/lcbf_sim:
   ros__parameters:
     goal: [27.0, 27.0, 27.0]
     duration: 150.0

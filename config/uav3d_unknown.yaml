@@ -1,6 +1,6 @@
 # The flight of uav3d_sim.yaml into the unknown: sim_plant holds the true map and a lidar on the robot;
 # map_server builds the map from the lidar's points alone (make demo-unknown; lcbf-sim --unknown).
-map_server:
+/**/map_server:
   ros__parameters:
     source: pointcloud
     bounds_min: [0.0, 0.0, 0.0]
@@ -9,7 +9,7 @@ map_server:
     hit_threshold: 2
     clear_by_rays: true
     publish_period: 0.5
-planner:
+/**/planner:
   ros__parameters:
     model: uav10
     grid_cell: 0.5
@@ -19,7 +19,7 @@ planner:
     goal_tolerance: 0.5
     approach_radius: 2.0
     seed: 0
-safety_filter:
+/**/safety_filter:
   ros__parameters:
     model: uav10
     b: 1.5
@@ -35,7 +35,7 @@ safety_filter:
     dt_min: 0.001
     qp_solver: closed_form
     state_timeout: 0.05
-sim_plant:
+/**/sim_plant:
   ros__parameters:
     model: uav10
     start: [2.0, 2.0, 2.0]
@@ -49,7 +49,7 @@ sim_plant:
     sensor_range: 6.0
     sensor_rate: 10.0
     sensor_fov: 180.0                # the whole sphere: with +-45 degrees a vertical climb met a cube above it unseen
-lcbf_sim:
+/**/lcbf_sim:
   ros__parameters:
     goal: [27.0, 27.0, 27.0]
     duration: 150.0

@@ -31,8 +31,8 @@ def fly(launch, domain_id, tmp_path, obstacles, start, goal, seconds):
     map_data = {'bounds': {'min': BOUNDS[0].tolist(), 'max': BOUNDS[1].tolist()}, 'obstacles': obstacles}
     (tmp_path / 'map.yaml').write_text(yaml.safe_dump(map_data))
     config = yaml.safe_load((ROOT / 'config' / 'uav3d_moving.yaml').read_text())
-    config['map_server']['ros__parameters'].update(map_file=str(tmp_path / 'map.yaml'), moving_count=0)
-    config['sim_plant']['ros__parameters']['start'] = start
+    config['/**/map_server']['ros__parameters'].update(map_file=str(tmp_path / 'map.yaml'), moving_count=0)
+    config['/**/sim_plant']['ros__parameters']['start'] = start
     path = tmp_path / 'config.yaml'
     path.write_text(yaml.safe_dump(config))
     procs = launch(path)

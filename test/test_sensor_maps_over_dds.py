@@ -115,9 +115,9 @@ def test_the_planar_robot_flies_a_nav2_occupancy_grid_over_dds(launch, domain_id
     from lcbf_core.maps import read_pgm
     nav2 = write_nav2_map(tmp_path)
     config = yaml.safe_load((ROOT / 'config' / 'planar_sim.yaml').read_text())
-    config['map_server']['ros__parameters'] = {'source': 'occupancy_grid', 'bounds_min': [-1.0, -1.0],
-                                               'bounds_max': [11.0, 11.0]}
-    config['sim_plant']['ros__parameters'].update(map_file=str(nav2), start=[2.0, 3.0])
+    config['/**/map_server']['ros__parameters'] = {'source': 'occupancy_grid', 'bounds_min': [-1.0, -1.0],
+                                                   'bounds_max': [11.0, 11.0]}
+    config['/**/sim_plant']['ros__parameters'].update(map_file=str(nav2), start=[2.0, 3.0])
     path = tmp_path / 'planar_nav2.yaml'
     path.write_text(yaml.safe_dump(config))
     procs = launch(path, nodes=SUITE)

@@ -26,8 +26,8 @@ RADIUS = 0.2
 
 def test_full_stick_at_the_faces_of_the_tello_room_stops_short(launch, domain_id, tmp_path):
     config = yaml.safe_load((ROOT / 'config' / 'tello_hw.yaml').read_text())
-    config['map_server']['ros__parameters']['map_file'] = str(ROOT / 'config' / 'maps' / 'tello_room.yaml')
-    config['sim_plant']['ros__parameters']['delay'] = 0.03
+    config['/**/map_server']['ros__parameters']['map_file'] = str(ROOT / 'config' / 'maps' / 'tello_room.yaml')
+    config['/**/sim_plant']['ros__parameters']['delay'] = 0.03
     path = tmp_path / 'tello.yaml'
     path.write_text(yaml.safe_dump(config))
     procs = launch(path, nodes=NODES)

@@ -16,12 +16,14 @@ def test_shipped_configs_load(name):
     assert pathlib.Path(config['map_server']['map_file']).is_file()
 
 
-def test_a_section_keyed_for_any_namespace_loads_as_the_bare_one(tmp_path):
-    """/**/safety_filter reaches namespaced nodes (docs/nodes.md); lcbf-sim and lcbf-check read it too."""
+def test_a_bare_section_loads_as_the_one_keyed_for_any_namespace(tmp_path):
+    """The shipped files key their sections /**/<node>, which reaches namespaced nodes too (docs/nodes.md); a
+    user's file with bare keys (the root namespace only) loads the same."""
     sections = yaml.safe_load((CONFIG / 'planar_sim.yaml').read_text())
-    path = tmp_path / 'any_namespace.yaml'
-    path.write_text(yaml.safe_dump({f'/**/{name}': body for name, body in sections.items()}))
-    config, bare = load_config(path), load_config(CONFIG / 'planar_sim.yaml')
+    assert all(name.startswith('/**/') for name in sections)
+    path = tmp_path / 'bare.yaml'
+    path.write_text(yaml.safe_dump({name[len('/**/'):]: body for name, body in sections.items()}))
+    bare, config = load_config(path), load_config(CONFIG / 'planar_sim.yaml')
     assert all(config[name] == bare[name] for name in ('safety_filter', 'planner', 'lcbf_sim'))
     assert config['map_server']['map_file'].endswith('maps/planar_cluttered.yaml')   # relative to the file
     both = tmp_path / 'both.yaml'

@@ -21,8 +21,8 @@ from lcbf_ros.sim_plant import SimPlant
 def test_four_nodes_fly_to_the_goal_without_collision(small_config, domain_id):
     import yaml
     cfg = yaml.safe_load(small_config.read_text())
-    world = load_map(cfg['map_server']['ros__parameters']['map_file'])
-    goal = np.array(cfg['lcbf_sim']['ros__parameters']['goal'])
+    world = load_map(cfg['/**/map_server']['ros__parameters']['map_file'])
+    goal = np.array(cfg['/**/lcbf_sim']['ros__parameters']['goal'])
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain_id, args=['--ros-args', '--params-file', str(small_config)])
     executor = QueuedTaskSafeExecutor(num_threads=4, context=ctx)

@@ -340,19 +340,18 @@ def test_merge_install_installs_the_configs_too(tmp_path):
 
 
 @pytest.mark.timing
-def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, any_namespace, launch, domain_id,
-                                                            tmp_path):
+def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch, domain_id, tmp_path):
     """Two suites on one graph, each flying to its goal: each robot closes 2 m on its goal while its
     cmd/safe keeps 70-105 Hz (eight nodes and the probe on two cores; one suite's 95-105 Hz is asserted by
-    test_cmd_safe_rate_and_fallback_when_the_plant_dies).  The file's sections keyed /**/<node>: a bare key
-    reaches the root namespace only, and the nodes would fly their defaults (the filter refuses those)."""
+    test_cmd_safe_rate_and_fallback_when_the_plant_dies).  The shipped file's sections are keyed /**/<node>: a bare
+    key reaches the root namespace only, and the nodes would fly their defaults (the filter refuses those)."""
     from geometry_msgs.msg import PoseStamped
     # The planners at 20 Hz (as a velocity source would run) leave the filters their rate: at 100 Hz they
     # starved both filters to 92 Hz here.
     slower_planner = {'planner': ['-p', 'command_period:=0.05'], 'safety_filter': ['-p', 'nominal_timeout:=0.2']}
-    procs, config = {}, any_namespace(small_config)
+    procs = {}
     for ns in ('uav1', 'uav2'):
-        suite_procs = launch(config, ros_args=['-r', f'__ns:=/{ns}'], extra_args=slower_planner,
+        suite_procs = launch(small_config, ros_args=['-r', f'__ns:=/{ns}'], extra_args=slower_planner,
                              log_dir=tmp_path / ns)
         procs.update({f'/{ns}/{name}': p for name, p in suite_procs.items()})
     probe = Probe(domain_id)
