@@ -73,10 +73,6 @@ def record(section, cert, model, path=None, source=''):
     os.replace(path + '.tmp', path)
 
 
-def _state(names, values):
-    return ', '.join(f'{name} {v:.4g}' for name, v in zip(names, values))
-
-
 def check_at_start(section, where):
     """The start-up check of the section's b: (level, message) to log, level 'info' (certified), 'warning' (no
     certificate, or an undecided one, and no counter-example in the sampled check) or 'error' (refuted, flown
@@ -88,8 +84,8 @@ def check_at_start(section, where):
         return 'info', (f"b = {b:g} certified (eq. (9), dV/dt <= -{entry['beta']:g} V, {entry['boxes']} boxes "
                         f"in {entry['seconds']:g} s, recorded certificate)")
     if entry and entry['verdict'] == 'refuted':
-        refuted = (f"b = {b:g} is refuted by its certificate of eq. (9): at [{_state(names, entry['counterexample'])}] "
-                   'no input in the box decreases V')
+        state = certify.state_text(names, entry['counterexample'])
+        refuted = f'b = {b:g} is refuted by its certificate of eq. (9): at [{state}] no input in the box decreases V'
     else:
         model, P, _ = model_and_clf(section)
         bad = clf.non_decreasing_states(model, P, b, SAMPLES)
@@ -99,7 +95,7 @@ def check_at_start(section, where):
                                'this model, its constants, Q, R and b (lcbf-check --config FILE records one); the '
                                f'sampled check found no counter-example in {SAMPLES} states: evidence, not the proof')
         refuted = (f'b = {b:g} is refuted by the sampled check of eq. (9) ({len(bad)} of {SAMPLES} states with no '
-                   f'input in the box that decreases V, e.g. [{_state(names, bad[0])}])')
+                   f'input in the box that decreases V, e.g. [{certify.state_text(names, bad[0])}])')
     if section['uncertified_b'] == 'warn':
         return 'error', f'{refuted}; flying anyway (uncertified_b: warn): h >= 0 is not guaranteed there'
     raise ConfigError(f'{where}: {refuted}; lower b or retune lqr_q_diag / lqr_r_diag (lcbf-check --config FILE '

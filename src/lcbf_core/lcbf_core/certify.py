@@ -215,12 +215,17 @@ def largest_b(model, P, b_max, R=None, beta=BETA, core=CORE, budget=MAX_BOXES, s
     return lo, best
 
 
+def state_text(names, values):
+    """A state by name, 'px 0.1, vx -2.5, ...'."""
+    return ', '.join(f'{name} {v:.4g}' for name, v in zip(names, values))
+
+
 def describe(model, cert):
     """The verdict in a line, and for a refuted b the counter-example state by name."""
     line = (f'{model.name}: b = {cert.b:g}: {cert.verdict} (dV/dt <= -{cert.beta:g} V on {CORE:g} b <= V <= b; '
             f'{cert.boxes} boxes, {cert.seconds:.1f} s)')
     if cert.verdict == 'refuted':
-        state = ', '.join(f'{name} {v:.4g}' for name, v in zip(model.state_names, cert.counterexample))
+        state = state_text(model.state_names, cert.counterexample)
         line += (f'\n  at x = [{state}] no input in the box gives dV/dt <= -beta V '
                  f'(min over the box of dV/dt + beta V = {cert.decrease:.4g})')
     return line

@@ -114,7 +114,7 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
               f'{planner.clearance_used} m', file=sys.stderr)
     if check_b and method == 'lcbf':       # the baselines have no b
         level, message = check_at_start(config['safety_filter'], 'safety_filter')
-        print(f"lcbf-sim: {'' if level == 'info' else level + ': '}{message}", file=sys.stderr)
+        print(f"lcbf-sim: {'' if level == 'info' else 'warning: '}{message}", file=sys.stderr)     # it flies
     planner.set_goal(goal)         # the flight plans from the state it measures, as the planner node does
     plant, gusts, model_error = plant_with_error(planner.model, mismatch, gust, seed)
     result = run_scenario(planner.model, world, safety, planner, start, goal, duration,

@@ -101,6 +101,7 @@ class LyapunovCBFFilter:
         self.noise_margin = non_negative('noise_margin', noise_margin)
         self.disturbance_bound = non_negative('disturbance_bound', disturbance_bound)
         self.velocity_rows = np.flatnonzero(disturbance(model, np.ones(model.k)))     # where an acceleration enters
+        self.position_rows = list(model.position_index)
         self.step_budget = non_negative('step_budget', step_budget) * 1e-3          # s
         self.estimator = StateEstimator(model, compensate_delay, measurement_weight, track_error=noise_margin > 0)
         P = np.asarray(P, dtype=float)
@@ -231,7 +232,7 @@ class LyapunovCBFFilter:
         Py = self.P @ (x - self.T @ q)
         noise = self.noise_margin * math.sqrt(float(Py ** 2 @ self.estimator.error_variance())) \
             if self.noise_margin else 0.0
-        grad = (float(np.linalg.norm(Py[self.velocity_rows])), float(np.linalg.norm(Py[self.T.any(axis=1)]))) \
+        grad = (float(np.linalg.norm(Py[self.velocity_rows])), float(np.linalg.norm(Py[self.position_rows]))) \
             if self.disturbance_bound else (0.0, 0.0)
         return self.lattice.V_at(x, q), float(Py @ self.model.f(x)), -(Py @ self.model.g(x)), noise, grad
 

@@ -361,11 +361,10 @@ def constant_names(name):
 def constants(name, values=()):
     """{constant: value} of model `name`, every one of them: its defaults with the first len(values) (in
     constant_names order) replaced."""
-    keys = constant_names(name) if name in _REGISTRY else ()
-    if len(values) > len(keys):
-        raise ValueError(f'model_constants: {name} has {len(keys)} constants {list(keys)}, got {len(values)}')
     defaults = {key: p.default for key, p in inspect.signature(_REGISTRY[name]).parameters.items()}
-    return dict(defaults, **dict(zip(keys, values)))
+    if len(values) > len(defaults):
+        raise ValueError(f'model_constants: {name} has {len(defaults)} constants {list(defaults)}, got {len(values)}')
+    return dict(defaults, **dict(zip(defaults, values)))
 
 
 def from_constants(name, values=()):
