@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 # What a user's shell has after `source install/setup.bash`: the installed packages, not the sources.
 INSTALLED := env -u PYTHONPATH bash -c '. install/setup.bash && exec "$$0" "$$@"'
 
-.PHONY: setup build test bench demo demo-tello demo-unknown sim reproduce navigation campaign unknown moving soak certificates clean
+.PHONY: setup build test bench demo demo-tello demo-unknown sim reproduce navigation campaign unknown moving swarm soak certificates clean
 
 setup: $(STAMP)
 
@@ -56,6 +56,9 @@ unknown: setup
 
 moving: setup
 	$(PY) scripts/moving.py
+
+swarm: setup
+	$(PY) scripts/swarm.py
 
 demo: build
 	$(INSTALLED) $(PY) -m lcbf_ros.demo --out out/demo

@@ -21,8 +21,9 @@ from .maps import MapError, check_free, load_map
 from .model_error import plant_with_error
 from .moving import MovingTruth
 from .params import ConfigError, load_config, section_values
-from .report import write_run
+from .report import write_run, write_swarm
 from .sim import run_scenario
+from .swarm import fly_swarm, swap_points
 
 METHODS = ('lcbf', 'cbf_qp', 'apf_cbf_qp')
 
@@ -66,6 +67,11 @@ def parser():
     p.add_argument('--moving-size', type=float, metavar='D', help="their edge (m; map_server's moving_size)")
     p.add_argument('--frozen', action='store_true',
                    help='the static filter: the moving cubes as static ones where they are at each update')
+    p.add_argument('--swarm', type=int, metavar='N',
+                   help='N robots swap places across a circle centred in the map (docs/swarm.md); --start and --goal '
+                        'do not apply')
+    p.add_argument('--swarm-radius', type=float, metavar='R',
+                   help="the swap circle's radius (m; default 40%% of the map's smaller horizontal extent)")
     p.add_argument('--out', required=True, help='output directory')
     return p
 
@@ -113,8 +119,7 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
         print(f"lcbf-sim: no route at plan_clearance {config['planner']['plan_clearance']} m: flying one at "
               f'{planner.clearance_used} m', file=sys.stderr)
     if check_b and method == 'lcbf':       # the baselines have no b
-        level, message = check_at_start(config['safety_filter'], 'safety_filter')
-        print(f"lcbf-sim: {'' if level == 'info' else 'warning: '}{message}", file=sys.stderr)     # it flies
+        report_b_check(config)
     planner.set_goal(goal)         # the flight plans from the state it measures, as the planner node does
     plant, gusts, model_error = plant_with_error(planner.model, mismatch, gust, seed)
     result = run_scenario(planner.model, world, safety, planner, start, goal, duration,
@@ -127,6 +132,19 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     return planner.model, result
 
 
+def report_b_check(config):
+    """The start-up check of b (certificates.py) on stderr; ConfigError when b is refuted and refused."""
+    level, message = check_at_start(config['safety_filter'], 'safety_filter')
+    print(f"lcbf-sim: {'' if level == 'info' else 'warning: '}{message}", file=sys.stderr)     # it flies
+
+
+def apply_moving_args(args, config):
+    """--moving, --moving-speed and --moving-size into the config's map_server section, checked."""
+    given = {name: value for name, value in (('moving_count', args.moving), ('moving_speed', args.moving_speed),
+                                              ('moving_size', args.moving_size)) if value is not None}
+    config['map_server'] = section_values('map_server', dict(config['map_server'], **given), 'lcbf-sim')
+
+
 def print_progress(fraction):
     print(f'\rlcbf-sim: {fraction * 100:5.1f}% of the longest flight', end='', file=sys.stderr, flush=True)
 
@@ -135,6 +153,10 @@ def run(args):
     config = load_config(args.config)
     world = load_map(args.map, model_from(config['safety_filter']).k) if args.map else truth_from(config)
     world = walled(world, config['safety_filter'])
+    if args.swarm is not None:
+        return run_swarm_args(args, config, world)
+    if args.swarm_radius is not None:
+        raise ConfigError('--swarm-radius needs --swarm')
     k = world.k
     start = np.array(args.start if args.start else config['sim_plant']['start'], float)
     goal = np.array(args.goal if args.goal else config['lcbf_sim']['goal'], float)
@@ -146,15 +168,33 @@ def run(args):
     seed = config['lcbf_sim']['seed'] if args.seed is None else args.seed
     if args.nominal:
         config['planner']['nominal'] = args.nominal
-    given = {name: value for name, value in (('moving_count', args.moving), ('moving_speed', args.moving_speed),
-                                              ('moving_size', args.moving_size)) if value is not None}
-    config['map_server'] = section_values('map_server', dict(config['map_server'], **given), 'lcbf-sim')
+    apply_moving_args(args, config)
     progress = print_progress if sys.stderr.isatty() else None
     model, result = simulate(config, world, start, goal, seed, args.method, args.duration, args.noise,
                              args.delay, progress, args.unknown, args.frozen, args.mismatch, args.gust, check_b=True)
     if progress:
         print(file=sys.stderr)
     return write_run(args.out, model, world, result, start, goal, title=f'{args.method}, seed {seed}')
+
+
+SWARM_ALONE = ('start', 'goal', 'unknown', 'frozen', 'noise', 'delay', 'mismatch', 'gust', 'nominal')
+
+
+def run_swarm_args(args, config, world):
+    """lcbf-sim --swarm N: the swap (swarm.py), every robot with the config's filter and planner."""
+    given = [name for name in SWARM_ALONE if getattr(args, name) not in (None, False)]
+    if given or args.method != 'lcbf':
+        raise ConfigError(f"--swarm flies the lcbf filter, noise- and delay-free, on the swap's own starts and goals: "
+                          f"drop --{', --'.join(given or ['method'])}")
+    apply_moving_args(args, config)
+    seed = config['lcbf_sim']['seed'] if args.seed is None else args.seed
+    starts, goals = swap_points(world, args.swarm, config['sim_plant']['robot_radius'], args.swarm_radius, seed)
+    report_b_check(config)
+    progress = print_progress if sys.stderr.isatty() else None
+    model, result = fly_swarm(config, world, starts, goals, seed, args.duration, progress)
+    if progress:
+        print(file=sys.stderr)
+    return write_swarm(args.out, model, world, result, starts, goals, title=f'swap of {args.swarm}, seed {seed}')
 
 
 def write_no_route(out, message):

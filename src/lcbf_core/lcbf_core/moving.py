@@ -232,12 +232,14 @@ class MovingMargin:
 
 
 def joined(*parts):
-    """One MovingCubes of the parts that are not None; None if there are none."""
+    """One MovingCubes of the parts that are not None, stamped at the latest of their stamps (each part's centres
+    carried there at its velocity); None if there are none."""
     parts = [p for p in parts if p is not None and len(p)]
     if not parts:
         return None
-    return MovingCubes(np.vstack([p.centers for p in parts]), np.concatenate([p.sizes for p in parts]),
-                       np.vstack([p.velocities for p in parts]), parts[0].stamp)
+    stamp = max(p.stamp for p in parts)
+    return MovingCubes(np.vstack([p.at(stamp) for p in parts]), np.concatenate([p.sizes for p in parts]),
+                       np.vstack([p.velocities for p in parts]), stamp)
 
 
 def frozen(world, moving):

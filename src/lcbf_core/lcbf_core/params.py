@@ -33,6 +33,11 @@ CONSTANTS = Param('model_constants', [], "the model's constants in the order of 
 RADIUS = Param('robot_radius', 0.2, 'robot radius r (m), Table I', 0.0, 5.0, read_only=True)
 WALLS = Param('bounds_are_walls', False, "the map's bounds are obstacles too (floor, ceiling, walls), as a map's "
               '`walls: true` makes them', read_only=True)
+BODIES = Param('bodies_topic', '/swarm/bodies', "shared topic of the robots' bodies (MarkerArray, docs/swarm.md): the "
+               "safety filter publishes its robot's and, with the planner, takes the other robots' as moving cubes; "
+               'empty: off', read_only=True)
+BODY_STALE = Param('body_stale', 0.5, "another robot's body older than this (s) is kept where it was last seen, "
+                   'still, its cube growing by its last speed', 0.01, 60.0, read_only=True)
 STAMPED = Param('enable_stamped_cmd_vel', True, 'velocity models: cmd_vel and cmd_vel_nominal are TwistStamped '
                 '(false: plain Twist, in base_link)', read_only=True)
 
@@ -94,6 +99,8 @@ SECTIONS = {
         Param('max_stalls', 3, 'stalls replanned around before the planner reports stuck', 0, 100),
         Param('seed', 0, 'seed of the random delta of the nominal (25)', 0, 2**31 - 1, read_only=True),
         Param('command_period', 0.01, 'period of the nominal command (s)', 0.001, 1.0, read_only=True),
+        BODIES,
+        BODY_STALE,
         STAMPED,
     ),
     'safety_filter': (
@@ -134,6 +141,12 @@ SECTIONS = {
               '(scripts/fit_tello.py); 0: off (docs/safety.md)', 0.0, 50.0, read_only=True),
         Param('moving_horizon', 0.6, 'moving cubes are inflated by how far they go in this time (s), a buffer for '
               'the steps where no input meets the condition with dD/dt (docs/moving.md)', 0.0, 10.0, read_only=True),
+        BODIES,
+        BODY_STALE,
+        Param('body_size', 0.0, "edge of this robot's body cube on bodies_topic (m); 0: twice robot_radius", 0.0, 100.0,
+              read_only=True),
+        Param('body_period', 0.05, "how often this robot's body goes out on bodies_topic (s)", 0.005, 10.0,
+              read_only=True),
         Param('state_timeout', 0.05, 'state older than this is stale: fallback (s)', 1e-3, 10.0),
         Param('nominal_timeout', 0.0, 'nominal older than this is stale: filter hover (s); 0: the interface '
               'default, 0.05 for cmd/nominal, 0.5 for cmd_vel_nominal', 0.0, 10.0),

@@ -78,9 +78,13 @@ def plot_trajectories(path, world, runs, title='', labels=None, moving=None):
     plt.close(fig)
 
 
-def plot_h(path, t, h, title='h of the active CBF'):
+def plot_h(path, t, h, title='h of the active CBF', labels=None):
+    """h over t; with labels, t and h are lists, one curve per label."""
     fig, ax = plt.subplots(figsize=(7, 3))
-    ax.plot(t, h, lw=1)
+    for times, values, label in zip(*((t, h, labels) if labels else ([t], [h], [None]))):
+        ax.plot(times, values, lw=1, label=label)
+    if labels:
+        ax.legend(loc='upper right', fontsize='small')
     ax.axhline(0.0, color='red', lw=0.8, ls='--')
     ax.set_xlabel('t (s)')
     ax.set_ylabel('h_j(x)')

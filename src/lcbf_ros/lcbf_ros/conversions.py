@@ -11,7 +11,8 @@ Maps <-> visualization_msgs/MarkerArray: one CUBE_LIST marker per cube size (ns 
 and one CUBE (ns 'bounds') for the map's bounds.  Planar maps live in the x-z plane.
 Moving cubes <-> MarkerArray (map/moving): a DELETEALL, then per cube a CUBE (ns 'moving', id i) at its
 centre at the header stamp and an ARROW (ns 'moving_velocity', id i) from the centre to centre + velocity
-(the velocity in m/s, as a 1 s displacement).
+(the velocity in m/s, as a 1 s displacement).  A robot's body on bodies_topic: the same pair, ns the robot's
+name, ids 0 and 1 (docs/swarm.md).
 """
 import math
 
@@ -23,9 +24,10 @@ from visualization_msgs.msg import Marker, MarkerArray
 from lcbf_core import CubeWorld
 from lcbf_core.models import RigidBody
 from lcbf_core.moving import MovingCubes
+from lcbf_core.swarm import Bodies
 
 from .marker_cdr import MapMarker, read_marker_array
-from .qos import STREAM
+from .qos import BODIES, STREAM
 
 ENU_AXES = {2: (0, 2), 3: (0, 1, 2)}      # model position axis -> ENU axis
 
@@ -176,22 +178,64 @@ def receive_map(log, k, data, use):
         log.error(f'map/obstacles refused, keeping the last good map: {e}')
 
 
+def _cube_and_arrow(stamp, frame_id, ns, ids, centre, size, velocity, colour):
+    """A CUBE of edge `size` at `centre` and an ARROW from it to centre + velocity (ENU), ns[0]/ids[0] and
+    ns[1]/ids[1]."""
+    cube, arrow = Marker(), Marker()
+    for m, name, i, kind in ((cube, ns[0], ids[0], Marker.CUBE), (arrow, ns[1], ids[1], Marker.ARROW)):
+        m.header.stamp, m.header.frame_id = stamp, frame_id
+        m.ns, m.id, m.type, m.action = name, i, kind, Marker.ADD
+        m.pose.orientation.w = 1.0
+        m.color.r, m.color.g, m.color.b, m.color.a = colour
+    cube.pose.position.x, cube.pose.position.y, cube.pose.position.z = map(float, centre)
+    cube.scale.x = cube.scale.y = cube.scale.z = float(size)
+    arrow.points = [Point(x=float(a), y=float(b), z=float(d)) for a, b, d in (centre, centre + velocity)]
+    arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.05, 0.1, 0.1
+    return [cube, arrow]
+
+
 def moving_to_markers(k, cubes, stamp, frame_id='map'):
     """The map/moving MarkerArray of MovingCubes `cubes` (positions at `stamp`)."""
     msg = MarkerArray(markers=[Marker(action=Marker.DELETEALL)])
     for i, (c, size, v) in enumerate(zip(to_enu(k, cubes.centers), cubes.sizes, to_enu(k, cubes.velocities))):
-        cube, arrow = Marker(), Marker()
-        for m, ns, kind in ((cube, 'moving', Marker.CUBE), (arrow, 'moving_velocity', Marker.ARROW)):
-            m.header.stamp, m.header.frame_id = stamp, frame_id
-            m.ns, m.id, m.type, m.action = ns, i, kind, Marker.ADD
-            m.pose.orientation.w = 1.0
-            m.color.r, m.color.g, m.color.b, m.color.a = 1.0, 0.55, 0.0, 0.8
-        cube.pose.position.x, cube.pose.position.y, cube.pose.position.z = map(float, c)
-        cube.scale.x = cube.scale.y = cube.scale.z = float(size)
-        arrow.points = [Point(x=float(a), y=float(b), z=float(d)) for a, b, d in (c, c + v)]
-        arrow.scale.x, arrow.scale.y, arrow.scale.z = 0.05, 0.1, 0.1
-        msg.markers += [cube, arrow]
+        msg.markers += _cube_and_arrow(stamp, frame_id, ('moving', 'moving_velocity'), (i, i), c, size, v,
+                                       (1.0, 0.55, 0.0, 0.8))
     return msg
+
+
+def body_to_markers(k, name, position, velocity, size, stamp, frame_id='map'):
+    """A robot's body on bodies_topic (docs/swarm.md): a CUBE (ns `name`, id 0) of edge `size` at `position`
+    (model coordinates) at `stamp`, and an ARROW (ns `name`, id 1) from it to position + velocity."""
+    return MarkerArray(markers=_cube_and_arrow(stamp, frame_id, (name, name), (0, 1), to_enu(k, position)[0], size,
+                                               to_enu(k, velocity)[0], (0.6, 0.2, 0.8, 0.8)))
+
+
+def body_signed_off(name):
+    """The message of a robot that leaves the airspace: DELETE of its ns (the others forget its body)."""
+    return MarkerArray(markers=[Marker(ns=name, id=i, action=Marker.DELETE) for i in (0, 1)])
+
+
+def markers_to_bodies(k, msg, frame_id='map'):
+    """([(name, position (k,), velocity (k,), edge, stamp (s)), ...], [names signed off]) of a bodies_topic
+    MarkerArray; ValueError naming the problem (another frame, a cube without its arrow)."""
+    cubes, arrows, gone = {}, {}, []
+    for m in msg.markers:
+        if m.action == Marker.DELETE:
+            gone.append(m.ns)
+            continue
+        if m.action != Marker.ADD:
+            continue
+        if m.header.frame_id not in ('', frame_id):
+            raise ValueError(f'body {m.ns!r} is in frame {m.header.frame_id!r}, not {frame_id!r}')
+        if m.type == Marker.CUBE:
+            cubes[m.ns] = ([m.pose.position.x, m.pose.position.y, m.pose.position.z], m.scale.x,
+                           m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec)
+        elif m.type == Marker.ARROW and len(m.points) == 2:
+            arrows[m.ns] = np.array([[p.x, p.y, p.z] for p in m.points])
+    if set(cubes) != set(arrows):
+        raise ValueError(f'bodies {sorted(set(cubes) ^ set(arrows))} lack their cube or their arrow of 2 points')
+    return [(name, from_enu(k, position)[0], from_enu(k, arrows[name][1] - arrows[name][0])[0], size, stamp)
+            for name, (position, size, stamp) in cubes.items()], sorted(set(gone))
 
 
 def markers_to_moving(k, msg, frame_id='map'):
@@ -230,6 +274,23 @@ def subscribe_moving(node, k, log):
             log.error(f'map/moving refused, keeping the last moving cubes: {e}')
     node.moving = None
     node.create_subscription(MarkerArray, 'map/moving', receive, STREAM)
+
+
+def subscribe_bodies(node, k, params, log):
+    """node.bodies: the robots' bodies heard on params['bodies_topic'] (swarm.Bodies; none while it is empty); a
+    message that cannot be used is logged (log: a diagnostics.Throttle) and the last good bodies stay."""
+    def receive(msg):
+        try:
+            bodies, gone = markers_to_bodies(k, msg)
+            for body in bodies:
+                node.bodies.update(*body)
+        except ValueError as e:
+            return log.error(f"{params['bodies_topic']} refused, keeping the last bodies: {e}")
+        for name in gone:
+            node.bodies.remove(name)
+    node.bodies = Bodies(params['body_stale'])
+    if params['bodies_topic']:
+        node.create_subscription(MarkerArray, params['bodies_topic'], receive, BODIES)
 
 
 def route_to_path(k, points, stamp, frame_id='map'):

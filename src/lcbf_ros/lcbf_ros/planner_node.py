@@ -16,9 +16,18 @@ from rclpy.node import Node
 from visualization_msgs.msg import MarkerArray
 
 from lcbf_core.factory import make_planner, model_from, walled
+from lcbf_core.moving import joined
 
 from . import commands, diagnostics
-from .conversions import from_enu, odom_to_state, receive_map, route_to_path, subscribe_moving, yaw_of
+from .conversions import (
+    from_enu,
+    odom_to_state,
+    receive_map,
+    route_to_path,
+    subscribe_bodies,
+    subscribe_moving,
+    yaw_of,
+)
 from .node_params import declare
 from .qos import GOAL, LATCHED, NEWEST
 from .spin import spin_node
@@ -45,6 +54,7 @@ class PlannerNode(Node):
         self.throttle = diagnostics.Throttle(self)
         self.create_subscription(MarkerArray, 'map/obstacles', self.on_map, LATCHED, raw=True)
         subscribe_moving(self, self.k, self.throttle)
+        subscribe_bodies(self, self.k, self.params, self.throttle)
         self.create_subscription(Odometry, 'odom', self.on_odom, NEWEST)
         self.create_subscription(PoseStamped, 'goal_pose', self.on_goal, GOAL)
         self.create_timer(self.params['command_period'], self.on_timer)
@@ -112,8 +122,9 @@ class PlannerNode(Node):
             return self.diag.report(diagnostics.WARN, 'no map yet')
         if self.x is None or not np.all(np.isfinite(self.x)):
             return self.diag.report(diagnostics.WARN, 'no valid state yet')
-        self.planner.set_moving(self.moving)
-        cmd = self.planner.command(self.x, self.get_clock().now().nanoseconds * 1e-9)
+        now = self.get_clock().now().nanoseconds * 1e-9
+        self.planner.set_moving(joined(self.moving, self.bodies.cubes(now, self.get_namespace(), planner=True)))
+        cmd = self.planner.command(self.x, now)
         self.cmd_pub.publish(cmd.u, self.x_stamp, self.yaw)
         if cmd.replanned and self.planner.route is not None:
             self.path_pub.publish(route_to_path(self.planner.model.k, self.planner.route_points,

@@ -9,6 +9,9 @@
   would hold the fresh one up behind it.  (A best-effort reader takes a reliable writer's messages.)
 - SENSOR, for our subscription to point clouds: best effort, depth 5, as ROS's sensor-data profile: a
   lost scan is no loss when the next comes 0.1 s later, and a few may queue while one is voxelised.
+- BODIES, for our subscription to the robots' bodies (docs/swarm.md): best effort, depth 16.  One topic
+  carries every robot's stream; with no key it is one history, and a depth of 1 would let one robot's body
+  push another's out before it is read.
 - GOAL: reliable, depth 1: a goal is sent once.
 - CLOCK: as rclpy's time source subscribes to /clock.
 """
@@ -18,5 +21,6 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 STREAM = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 NEWEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 SENSOR = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+BODIES = QoSProfile(depth=16, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 GOAL = STREAM
 CLOCK = NEWEST

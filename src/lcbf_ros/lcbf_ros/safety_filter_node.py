@@ -16,7 +16,10 @@ the state it was computed from.  Ages are measured on the node's clock (use_sim_
 - the state is predicted from its odom stamp to now with the commands sent (compensate_delay); a stamp
   more than 0.5 s old or in the future is on another clock: the state is used as it is, WARN;
 - a new map is read and diffed on a thread of its own (map_worker) and applied online through the
-  core's cache invalidation, so a big map never holds up the commands.
+  core's cache invalidation, so a big map never holds up the commands;
+- other robots (docs/swarm.md): every body_period the robot's body goes out on bodies_topic (none while its
+  state is missing or stale: the others then keep it where last seen, growing), and the others' bodies there
+  are moving cubes to the filter; one older than body_stale: WARN.
 """
 import collections
 import math
@@ -30,10 +33,20 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from lcbf_core.certificates import check_at_start
 from lcbf_core.factory import make_filter, model_and_clf, walled
+from lcbf_core.moving import joined
 from lcbf_core.params import check_hold
+from lcbf_core.swarm import body_size
 
 from . import commands, diagnostics
-from .conversions import odom_to_state, subscribe_moving, to_enu, yaw_of
+from .conversions import (
+    body_signed_off,
+    body_to_markers,
+    odom_to_state,
+    subscribe_bodies,
+    subscribe_moving,
+    to_enu,
+    yaw_of,
+)
 from .map_worker import MapWorker
 from .node_params import declare
 from .qos import LATCHED, NEWEST, STREAM
@@ -78,6 +91,12 @@ class SafetyFilterNode(Node):
         self.maps = MapWorker(self.model.k, self.throttle, self.prepare_map)
         self.create_subscription(MarkerArray, 'map/obstacles', self.maps.submit, LATCHED, raw=True)
         subscribe_moving(self, self.model.k, self.throttle)
+        subscribe_bodies(self, self.model.k, self.params, self.throttle)
+        self.name = self.get_namespace()          # the robot's name among the bodies
+        self.body_pub = None
+        if self.params['bodies_topic']:
+            self.body_pub = self.create_publisher(MarkerArray, self.params['bodies_topic'], STREAM)
+            self.create_timer(self.params['body_period'], self.publish_body)
         self.period = self.params['switch_period']
         self.timer = self.create_timer(self.period, self.on_timer)
         self.period_ns, self.fill_after_ns = int(self.period * 1e9), int(FILL_AFTER * self.period * 1e9)
@@ -172,7 +191,11 @@ class SafetyFilterNode(Node):
         u_nom = self.nominal.u if nominal_fresh else self.model.u_eq
         if self.moving is not None and now - self.moving.stamp > MOVING_STALE:
             self.throttle.warning(f'moving cubes {now - self.moving.stamp:.1f} s old: flying on their last velocities')
-        self.filter.set_moving(self.moving)
+        stale = self.bodies.stale(now)
+        if stale:
+            self.throttle.warning(f"robots {', '.join(stale)} not heard from for over body_stale "
+                                  f"({self.params['body_stale']} s): kept where last seen, growing by their last speed")
+        self.filter.set_moving(joined(self.moving, self.bodies.cubes(now, self.name)))
         t0 = time.perf_counter()
         out = self.filter.step(now, self.x, u_nom, stamp=self.measured_at(now))
         solve_ms = 1e3 * (time.perf_counter() - t0)
@@ -214,8 +237,18 @@ class SafetyFilterNode(Node):
                                                   'timer_jitter_p99_ms': self.timer_jitter_p99_ms()},
                          now=self.clock_now)
 
+    def publish_body(self):
+        """This robot's body on bodies_topic, from the newest state while it is fresh."""
+        if self.x is None or self.now() - self.x_time > self.params['state_timeout'] or not np.all(np.isfinite(self.x)):
+            return
+        pos = list(self.model.position_index)
+        self.body_pub.publish(body_to_markers(self.model.k, self.name, self.x[pos], self.model.f(self.x)[pos],
+                                              body_size(self.params), self.x_stamp))
+
     def on_shutdown(self):
         self.maps.stop()
+        if self.body_pub is not None:
+            self.body_pub.publish(body_signed_off(self.name))      # the others forget it, not grow it
 
     def timer_jitter_p99_ms(self):
         """p99 of |timer interval - switch_period| over the last 1000 intervals between ticks with no odom

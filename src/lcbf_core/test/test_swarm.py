@@ -1,0 +1,107 @@
+"""Several robots: the bodies they send each other, the swap's starts and goals, the swap flown (lcbf-sim --swarm)."""
+import csv
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+from lcbf_core import CubeWorld, cli
+from lcbf_core.params import ConfigError
+from lcbf_core.swarm import STILL_SPEED, Bodies, swap_points
+
+CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config'
+
+
+def test_a_fresh_body_moves_on_and_a_stale_one_stays_and_grows():
+    bodies = Bodies(stale_after=0.5)
+    bodies.update('/a', [1.0, 2.0, 3.0], [1.0, 0.0, 0.0], 0.4, stamp=10.0)
+    cubes = bodies.cubes(10.2, own='/me')
+    np.testing.assert_allclose(cubes.centers, [[1.2, 2.0, 3.0]])
+    np.testing.assert_allclose(cubes.velocities, [[1.0, 0.0, 0.0]])
+    assert cubes.stamp == 10.2 and cubes.sizes.tolist() == [0.4]
+    assert bodies.stale(10.2) == [] and bodies.stale(11.0) == ['/a']
+    cubes = bodies.cubes(12.0, own='/me')       # 2 s old: where it was last seen, grown by 1 m/s * 2 s a side
+    np.testing.assert_allclose(cubes.centers, [[1.0, 2.0, 3.0]])
+    np.testing.assert_allclose(cubes.velocities, [[0.0, 0.0, 0.0]])
+    np.testing.assert_allclose(cubes.sizes, [0.4 + 2 * 2.0])
+    # It covers every place the robot can have reached at its last speed: the brute force, a ball of that radius.
+    rng = np.random.default_rng(0)
+    directions = rng.normal(size=(500, 3))
+    reach = np.array([1.0, 2.0, 3.0]) + 2.0 * directions / np.linalg.norm(directions, axis=1)[:, None]
+    assert np.all(np.abs(reach - cubes.centers[0]) <= cubes.sizes[0] / 2 + 1e-12)
+    bodies.remove('/a')
+    assert bodies.cubes(12.0, own='/me') is None
+
+
+def test_a_robot_does_not_see_itself_and_its_planner_yields_by_name():
+    bodies = Bodies()
+    for name, speed in (('/a', 1.0), ('/b', 1.0), ('/c', 1.0), ('/d', 0.5 * STILL_SPEED)):
+        bodies.update(name, [0.0, 0.0], [speed, 0.0], 0.4, stamp=0.0)
+    assert len(bodies.cubes(0.0, own='/b')) == 3                         # the filter: every other robot
+    planner = bodies.cubes(0.0, own='/b', planner=True)                  # the planner: /a (before it), /d (still)
+    np.testing.assert_allclose(planner.velocities[:, 0], [1.0, 0.5 * STILL_SPEED])
+    assert bodies.cubes(0.0, own='/a', planner=True).velocities[:, 0].tolist() == [0.5 * STILL_SPEED]
+
+
+@pytest.mark.parametrize('body', [dict(centre=[0.0, np.nan], velocity=[0.0, 0.0], size=0.4),
+                                  dict(centre=[0.0, 0.0], velocity=[0.0, 0.0, 0.0], size=0.4),
+                                  dict(centre=[0.0, 0.0], velocity=[0.0, 0.0], size=0.0)])
+def test_a_bad_body_is_refused_and_the_last_good_one_kept(body):
+    bodies = Bodies()
+    bodies.update('/a', [1.0, 1.0], [0.0, 0.0], 0.4, stamp=0.0)
+    with pytest.raises(ValueError, match="body '/a'"):
+        bodies.update('/a', stamp=1.0, **body)
+    np.testing.assert_allclose(bodies.cubes(0.0, own='/me').centers, [[1.0, 1.0]])
+
+
+@pytest.mark.parametrize('k', [2, 3])
+def test_the_swap_puts_robots_evenly_on_a_circle_each_opposite_its_goal(k):
+    world = CubeWorld(np.zeros((0, k)), np.zeros(0), bounds=(np.zeros(k), np.r_[20.0, 20.0, 10.0][:k]))
+    starts, goals = swap_points(world, 6, robot_radius=0.2, seed=3)
+    centre = np.r_[10.0, 10.0, 5.0][:k]
+    np.testing.assert_allclose(starts + goals, 2 * np.tile(centre, (6, 1)))           # opposite through the centre
+    np.testing.assert_allclose(np.linalg.norm((starts - centre)[:, :2], axis=1), 8.0)  # 40% of 20 m
+    gaps = np.linalg.norm(np.diff(np.vstack([starts, starts[:1]]), axis=0)[:, :2], axis=1)
+    np.testing.assert_allclose(gaps, gaps[0])                                         # evenly
+    if k == 3:
+        np.testing.assert_allclose(starts[:, 2] - 5.0, [1.0, -1.0] * 3)               # two heights, swapped
+    assert not np.allclose(starts, swap_points(world, 6, robot_radius=0.2, seed=4)[0])    # the seed turns it
+
+
+def test_the_swap_keeps_starts_and_goals_off_the_cubes_and_refuses_a_crowd():
+    world = CubeWorld([[18.0, 10.0], [2.0, 10.0]], [2.0, 2.0], bounds=([0.0, 0.0], [20.0, 20.0]))
+    starts, goals = swap_points(world, 4, robot_radius=0.2, seed=0)
+    assert np.all(world.distance(np.vstack([starts, goals])) > 0.5)
+    with pytest.raises(ConfigError, match='within two bodies'):
+        swap_points(world, 40, robot_radius=0.2, radius=2.0)
+
+
+def test_three_robots_swap_through_each_other_without_touching(tmp_path):
+    """The swap over lcbf-sim --swarm: every robot arrives, none touches a robot, and the summary's separation is
+    the trajectories' (recomputed from trajectory.csv, whose control-step samples cannot see closer than the
+    summary's integration steps)."""
+    out = tmp_path / 'swap'
+    assert cli.main(['--config', str(CONFIG / 'planar_sim.yaml'), '--map', str(CONFIG / 'maps/arena_2d.yaml'),
+                     '--swarm', '3', '--swarm-radius', '4', '--duration', '40', '--out', str(out)]) == 0
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['robot_collisions'] == 0 and not summary['collided']
+    assert [r['reached_goal'] for r in summary['robots']] == [True] * 3
+    assert summary['min_separation_m'] > 0.0
+    rows = list(csv.DictReader(open(out / 'trajectory.csv')))
+    by_time = {}
+    for row in rows:
+        by_time.setdefault(row['t'], {})[row['robot']] = np.array([float(row['px']), float(row['py'])])
+    apart = [min(np.linalg.norm(p[a] - p[b]) for a in p for b in p if a < b) for p in by_time.values() if len(p) == 3]
+    sampled = min(apart) - 2 * 0.2
+    assert summary['min_separation_m'] <= sampled + 1e-4 and summary['min_separation_m'] >= sampled - 0.05
+    assert {row['robot'] for row in rows} == {'0', '1', '2'}
+    assert (out / 'trajectory.png').stat().st_size > 0 and (out / 'h.png').stat().st_size > 0
+
+
+def test_the_swarm_refuses_what_it_does_not_fly(tmp_path, capsys):
+    assert cli.main(['--config', str(CONFIG / 'planar_sim.yaml'), '--swarm', '3', '--start', '1', '1',
+                     '--out', str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert '--swarm' in err and '--start' in err
+    assert cli.main(['--config', str(CONFIG / 'planar_sim.yaml'), '--swarm-radius', '3', '--out', str(tmp_path)]) == 2
