@@ -9,8 +9,10 @@ nominals are then replayed, on one core, through
     (100x the cubes at the same density, the trajectory in a middle tile),
   - the paper's filter in the small world: no walls, (18) at the instant only,
   - the first filter with 10 cubes of 1 m moving at 1 m/s across the corridor (docs/moving.md),
+  - the first filter with 8 other robots near (docs/swarm.md): bodies 2.6 m from it on the corners of a cube,
+    flying with it, heard at 20 Hz and taken from swarm.Bodies at every step as the node does (on the clock),
   - the straightforward Algorithm 1 (lcbf_core.reference), every 10th step.
-The four filters step in turn along the same states, so noise hits them alike.
+The five filters step in turn along the same states, so noise hits them alike.
 Then cold steps: each a jump to an unseen free place (a reset first), as after a reset, a teleport of the
 estimate or a map change that clears the D(q) cache: every point of the switch's lattice box is computed.
 In the small world, in the 100x world and in a voxel map (the cubes near the corridor as 0.25 m surface
@@ -34,6 +36,7 @@ from lcbf_core.moving import MovingCubes
 from lcbf_core.params import SECTIONS
 from lcbf_core.reference import ReferenceFilter
 from lcbf_core.sim import rk4_step
+from lcbf_core.swarm import Bodies
 
 TABLE_I_B = dict(b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3, switch_period=0.01)
 SHIPPED = {**TABLE_I_B, 'step_budget': next(p.default for p in SECTIONS['safety_filter'] if p.name == 'step_budget')}
@@ -59,6 +62,25 @@ def crossing_cubes(xs, model, count=10, speed=1.0, seed=3):
     return MovingCubes(at + 3.0 * side, np.ones(count), -speed * side)
 
 
+ESCORT = 1.5 * np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)])   # 8 robots, 2.6 m off
+
+
+def escorted(filt, model):
+    """(heard, hand_over) for time_filters: 8 other robots' bodies (0.4 m) on the corners of a cube around x with
+    its velocity, heard every 5th step (their body_period, off the clock: the node's callbacks), and handed to
+    `filt` from swarm.Bodies before every step, as the safety filter node does (on the clock)."""
+    bodies, pos = Bodies(), list(model.position_index)
+
+    def heard(i, x):
+        if i % 5 == 0:
+            for j, offset in enumerate(ESCORT):
+                bodies.update(f'/robot{j}', x[pos] + offset, model.f(x)[pos], 0.4, i * 0.01)
+
+    def hand_over(i, x):
+        filt.set_moving(bodies.cubes(i * 0.01, '/me'))
+    return heard, hand_over
+
+
 def record_trajectory(model, P, world, steps):
     """States and nominals of a closed-loop flight: LQR toward a carrot moving at 1.5 m/s, filtered."""
     K = clf.lqr_gain(model, P)
@@ -78,15 +100,20 @@ def record_trajectory(model, P, world, steps):
 
 
 def time_filters(cases, xs, us):
-    """Step times (ms) of each (filter, position offset) case along the same states, interleaved
-    step by step, in alternating order, so that the machine's noise hits every case alike."""
+    """Step times (ms) of each (filter, position offset[, off_clock, on_clock]) case along the same states,
+    interleaved step by step, in alternating order, so that the machine's noise hits every case alike.
+    off_clock(i, x) and on_clock(i, x), if given, run before each step, the second timed with it."""
     times = np.empty((len(cases), len(xs)))
     for i, (x, u) in enumerate(zip(xs, us)):
         for c in (range(len(cases)) if i % 2 == 0 else reversed(range(len(cases)))):
-            filt, offset = cases[c]
+            filt, offset, *hooks = cases[c]
             xc = x.copy()
             xc[list(filt.model.position_index)] += offset
+            if hooks:
+                hooks[0](i, xc)
             t0 = time.perf_counter()
+            if hooks:
+                hooks[1](i, xc)
             filt.step(i * 0.01, xc, u)
             times[c, i] = time.perf_counter() - t0
     return times * 1e3
@@ -182,11 +209,13 @@ def main():
     gc.collect()
     with_moving = LyapunovCBFFilter(model, P, walled, **SHIPPED)
     with_moving.set_moving(crossing_cubes(xs, model))
-    t_small, t_large, t_paper, t_moving = time_filters(
+    with_robots = LyapunovCBFFilter(model, P, walled, **SHIPPED)
+    t_small, t_large, t_paper, t_moving, t_robots = time_filters(
         [(LyapunovCBFFilter(model, P, walled, **SHIPPED), np.zeros(3)),
          (LyapunovCBFFilter(model, P, large, **SHIPPED), offset),
          (LyapunovCBFFilter(model, P, small, enforce_over_hold=False, **TABLE_I_B), np.zeros(3)),
-         (with_moving, np.zeros(3))], xs, us)
+         (with_moving, np.zeros(3)),
+         (with_robots, np.zeros(3), *escorted(with_robots, model))], xs, us)
     t_ref = time_reference(ReferenceFilter(model, P, small, **{k: TABLE_I_B[k] for k in
                                                                ('b', 'dq', 'robot_radius', 'gamma', 'eps')}),
                            xs, us, every=10)
@@ -210,6 +239,7 @@ def main():
     print(row(f'filter, 300 m world, {len(large)} cubes', t_large, p50_small))
     print(row("paper's filter, 30 m world", t_paper, p50_small))
     print(row('filter, 30 m world, 10 moving cubes', t_moving, p50_small))
+    print(row('filter, 30 m world, 8 robots near', t_robots, p50_small))
     print(row('reference Algorithm 1, 30 m world', t_ref, p50_small))
     print(row(f'cold, 30 m world, {len(small)} cubes', cold['small'], p50_small))
     print(row(f'cold, 300 m world, {len(large)} cubes', cold['large'], p50_small))
@@ -229,6 +259,9 @@ def main():
         (f'300 m world p50 <= 1.3x the 30 m world (got {scale:.2f}x)', scale <= 1.3),
         (f'10 moving cubes: p99 <= 1 ms (got {np.percentile(t_moving, 99):.3f}; static '
          f'{np.percentile(t_small, 99):.3f})', np.percentile(t_moving, 99) <= 1.0),
+        (f'8 robots near: p99 <= 1.3x the same step with none (got '
+         f'{np.percentile(t_robots, 99) / np.percentile(t_small, 99):.2f}x)',
+         np.percentile(t_robots, 99) <= 1.3 * np.percentile(t_small, 99)),
     ]
     for name, t in cold.items():
         checks += [(f'cold steps, {name}: p50 <= 5x the flight p50 (got {np.percentile(t, 50) / p50_small:.1f}x)',
@@ -237,7 +270,7 @@ def main():
                     np.percentile(t, 99) <= 10 * p50_small)]
     cold_scale = np.percentile(cold['large'], 50) / np.percentile(cold['small'], 50)
     checks.append((f'cold steps: 300 m world p50 <= 1.3x the 30 m world (got {cold_scale:.2f}x)', cold_scale <= 1.3))
-    worst = {'flight': t_small, 'flight, 300 m world': t_large, '10 moving cubes': t_moving,
+    worst = {'flight': t_small, 'flight, 300 m world': t_large, '10 moving cubes': t_moving, '8 robots near': t_robots,
              'a map change/s': t_changes, **{f'cold, {name}, budget': t for name, t in cold_budget.items()}}
     for name, t in worst.items():
         checks.append((f'worst step, {name}: max <= {WORST:g} ms, half the period (got {t.max():.2f} ms, '

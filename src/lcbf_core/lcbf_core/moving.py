@@ -5,6 +5,7 @@ The filter assumes each cube keeps its velocity until the next update (a tracker
 model); the simulated truth bounces them off the bounds.  Static cubes keep the D(q) cache; the moving
 ones, few, are evaluated at every step.
 """
+import functools
 import itertools
 import math
 
@@ -233,10 +234,16 @@ class MovingMargin:
 
 def joined(*parts):
     """One MovingCubes of the parts that are not None, stamped at the latest of their stamps (each part's centres
-    carried there at its velocity); None if there are none."""
-    parts = [p for p in parts if p is not None and len(p)]
-    if not parts:
-        return None
+    carried there at its velocity); None if there are none.  The same parts give the same object (the last few
+    are kept): the filter keeps D of the moving cubes per object, and the nodes join theirs at every step."""
+    parts = tuple(p for p in parts if p is not None and len(p))
+    if len(parts) <= 1:
+        return parts[0] if parts else None
+    return _joined(parts)
+
+
+@functools.lru_cache(maxsize=4)
+def _joined(parts):
     stamp = max(p.stamp for p in parts)
     return MovingCubes(np.vstack([p.at(stamp) for p in parts]), np.concatenate([p.sizes for p in parts]),
                        np.vstack([p.velocities for p in parts]), stamp)

@@ -191,6 +191,10 @@ SECTIONS = {
     'tello_bridge': (
         Param('tello_host', '192.168.10.1', "the drone's address (its own Wi-Fi network gives 192.168.10.1)",
               read_only=True),
+        Param('drones', [''], "several drones from one process (station mode: each its own address), one entry "
+              "each: 'ADDRESS NAMESPACE [X Y Z]' (the take-off point; default origin); each drone gets a node "
+              "tello_bridge in NAMESPACE with these parameters (docs/swarm.md); empty: one, at tello_host",
+              read_only=True),
         Param('rc_rate', 20.0, 'rate of rc stick commands (Hz)', 1.0, 100.0, read_only=True),
         Param('cmd_timeout', 0.1, 'no fresh cmd/safe or cmd_vel for this long: rc 0 0 0 0 (hover) and WARN (s)',
               0.01, 5.0),
@@ -229,11 +233,13 @@ def check_value(param, value, where):
     label = f'{where}: {param.name}'
     default = param.default
     if isinstance(default, list):
+        element = default[0] if default else 0.0        # a list of strings has one in its default
+        kind = 'strings' if isinstance(element, str) else 'numbers'
         if not isinstance(value, (list, tuple)):
-            raise ConfigError(f'{label}: expected a list of numbers, got {value!r}')
+            raise ConfigError(f'{label}: expected a list of {kind}, got {value!r}')
         if param.length and len(value) not in param.length:
-            raise ConfigError(f'{label}: expected {" or ".join(map(str, param.length))} numbers, got {len(value)}')
-        return [check_value(Param(param.name, 0.0, '', param.low, param.high), v, where) for v in value]
+            raise ConfigError(f'{label}: expected {" or ".join(map(str, param.length))} {kind}, got {len(value)}')
+        return [check_value(Param(param.name, type(element)(), '', param.low, param.high), v, where) for v in value]
     if isinstance(default, bool):
         if not isinstance(value, bool):
             raise ConfigError(f'{label}: expected true or false, got {value!r}')

@@ -34,6 +34,7 @@ class Bodies:
     def __init__(self, stale_after=0.5):
         self.stale_after = float(stale_after)
         self._bodies = {}
+        self._built = {}          # (own, planner) -> (bodies as they were, the oldest stamp, MovingCubes)
 
     def __len__(self):
         return len(self._bodies)
@@ -47,23 +48,29 @@ class Bodies:
             raise ValueError(f'body {name!r}: centre, velocity and stamp must be finite')
         if not (math.isfinite(size) and size > 0):
             raise ValueError(f'body {name!r}: its edge must be positive and finite, got {size}')
-        self._bodies[name] = (centre, velocity, float(size), float(stamp))
+        self._bodies = {**self._bodies, name: (centre, velocity, float(size), float(stamp))}
 
     def remove(self, name):
-        self._bodies.pop(name, None)
+        self._bodies = {key: body for key, body in self._bodies.items() if key != name}
 
     def stale(self, now):
         """The names of the bodies older than stale_after at `now`."""
         return sorted(name for name, body in self._bodies.items() if now - body[3] > self.stale_after)
 
     def cubes(self, now, own, planner=False):
-        """MovingCubes, stamped `now`, of the bodies other than `own`'s (None when there are none).  planner: only
-        those the planner of `own` routes around: the robots whose names sort before `own` and every robot that
-        is still (STILL_SPEED).  A swap in which every robot routed around every other would have them all wait
-        for each other; this way the later names get out of the earlier ones' way, and no one waits for one
-        that is coming (the filters, which take every body, keep them apart meanwhile)."""
+        """MovingCubes of the bodies other than `own`'s (None when there are none).  planner: only those the
+        planner of `own` routes around: the robots whose names sort before `own` and every robot that is still
+        (STILL_SPEED).  A swap in which every robot routed around every other would have them all wait for each
+        other; this way the later names get out of the earlier ones' way, and no one waits for one that is
+        coming (the filters, which take every body, keep them apart meanwhile).
+        While no body came, went or went stale, the same object comes back: under constant velocity its cubes
+        at any time are the ones a new one would give (the filter keeps D per object)."""
+        bodies = self._bodies                      # replaced, never changed in place: a callback may swap it
+        built = self._built.get((own, planner))
+        if built is not None and built[0] is bodies and now - built[1] <= self.stale_after:
+            return built[2]
         centres, sizes, velocities = [], [], []
-        for name, (centre, velocity, size, stamp) in sorted(self._bodies.items()):
+        for name, (centre, velocity, size, stamp) in sorted(bodies.items()):
             speed = float(np.linalg.norm(velocity))
             if name == own or (planner and name > own and speed >= STILL_SPEED):
                 continue
@@ -72,9 +79,11 @@ class Bodies:
                 centres.append(centre), sizes.append(size + 2 * speed * age), velocities.append(0 * velocity)
             else:
                 centres.append(centre + velocity * age), sizes.append(size), velocities.append(velocity)
-        if not centres:
-            return None
-        return MovingCubes(np.array(centres), sizes, np.array(velocities), now)
+        cubes = MovingCubes(np.array(centres), sizes, np.array(velocities), now) if centres else None
+        oldest = min((body[3] for body in bodies.values()), default=math.inf)
+        # A stale body grows with time: rebuilt at every call (oldest -inf) while there is one.
+        self._built[own, planner] = bodies, (oldest if now - oldest <= self.stale_after else -math.inf), cubes
+        return cubes
 
 
 def body_size(section):

@@ -8,7 +8,7 @@ import pytest
 from lcbf_core import CubeWorld
 from lcbf_core.factory import make_filter, make_planner
 from lcbf_core.margin import BoxMargin
-from lcbf_core.moving import MovingCubes, MovingMargin, MovingTruth, frozen
+from lcbf_core.moving import MovingCubes, MovingMargin, MovingTruth, frozen, joined
 from lcbf_core.params import load_config
 from lcbf_core.sim import run_scenario
 
@@ -234,3 +234,14 @@ def test_a_cube_flying_at_a_waiting_robot_misses_it(config_name, speed):
                           moving=MovingTruth(cubes, 0.1))
     assert not result.collided and result.min_clearance_m > 0.1, result.min_clearance_m
     assert result.moving[:, 0, 0].max() > start[0] + 1.5             # the cube went past the robot's place
+
+
+def test_joined_parts_with_different_stamps_meet_at_the_latest():
+    """A map's moving cubes stamped 1.0 and the robots' bodies stamped 1.5 (swarm.py): each part's cubes where
+    its own constant velocity has them at 1.5, against MovingCubes.at of each part."""
+    old = MovingCubes([[0.0, 0.0]], [1.0], [[2.0, 0.0]], stamp=1.0)
+    new = MovingCubes([[5.0, 5.0]], [0.4], [[0.0, -1.0]], stamp=1.5)
+    both = joined(old, None, new)
+    assert both.stamp == 1.5
+    for t in (1.5, 2.0, 3.0):
+        np.testing.assert_allclose(both.at(t), np.vstack([old.at(t), new.at(t)]))

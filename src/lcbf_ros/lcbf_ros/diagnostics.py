@@ -38,8 +38,9 @@ class Reporter:
             else:
                 self.node.get_logger().info(message)
         self.last, self.last_time = key, now
-        status = DiagnosticStatus(level=level, name=self.node.get_name(), message=message,
-                                  hardware_id=self.node.get_name())
+        # In a namespace, the full name: /diagnostics is shared, and a fleet has a tello_bridge per drone.
+        name = self.node.get_name() if self.node.get_namespace() == '/' else self.node.get_fully_qualified_name()
+        status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=name)
         values = values() if callable(values) else values
         status.values = [KeyValue(key=k, value=str(v)) for k, v in (values or {}).items()]
         msg = DiagnosticArray()

@@ -55,8 +55,9 @@ def _exit_unless_done(seconds, what, code):
 
 
 def spin_node(make_node, args=None, executor=None):
-    """Initialise, build the node, spin until SIGINT or SIGTERM (exit 0); then the node's
-    on_shutdown(), if it has one.  executor: a factory (default: single-threaded).
+    """Initialise, build the node (or the list of nodes make_node returns: several in one process), spin until
+    SIGINT or SIGTERM (exit 0); then each node's on_shutdown(), if it has one, all at once (the Tello bridges of
+    a fleet land together).  executor: a factory (default: single-threaded).
 
     A node given an invalid parameter or map refuses to start: the message names it, exit 1.
     The loop must end within STOP_DEADLINE of the signal (else exit 1), and once on_shutdown is done, the
@@ -65,25 +66,30 @@ def spin_node(make_node, args=None, executor=None):
     """
     stop = _stop_on_signals()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
+    nodes = []
     spinner = executor() if executor else rclpy.executors.SingleThreadedExecutor()
     try:
         try:
-            node = make_node()
+            made = make_node()
         except (ConfigError, MapError, ValueError, ParameterException) as e:
             print(f'[ERROR] refusing to start: {e}', file=sys.stderr, flush=True)
             return 1
-        spinner.add_node(node)
+        nodes = made if isinstance(made, list) else [made]
+        for node in nodes:
+            spinner.add_node(node)
         while not stop.is_set():
             # A bounded wait: the signal handler runs, and the flag is read, ten times a second.
             spinner.spin_once(timeout_sec=0.1)
     finally:
         if stop.deadline is not None:
             stop.deadline.cancel()
-        if node is not None and hasattr(node, 'on_shutdown'):
-            node.on_shutdown()
+        shutdowns = [threading.Thread(target=node.on_shutdown) for node in nodes if hasattr(node, 'on_shutdown')]
+        for thread in shutdowns:
+            thread.start()
+        for thread in shutdowns:
+            thread.join()
         teardown = _exit_unless_done(TEARDOWN_DEADLINE, 'the ROS teardown did not finish', 0)
-        if node is not None:
+        for node in nodes:
             node.destroy_node()
         spinner.shutdown()
         rclpy.try_shutdown()

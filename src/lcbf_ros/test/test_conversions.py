@@ -7,8 +7,12 @@ from builtin_interfaces.msg import Time
 
 from lcbf_core import CubeWorld, models
 from lcbf_core.moving import MovingCubes
+from lcbf_core.swarm import Bodies
 from lcbf_ros.commands import input_to_msg, msg_to_input
 from lcbf_ros.conversions import (
+    body_signed_off,
+    body_to_markers,
+    markers_to_bodies,
     markers_to_moving,
     markers_to_world,
     moving_to_markers,
@@ -116,3 +120,24 @@ def test_moving_cubes_round_trip_and_malformed_ones_are_refused(k):
     bad.markers[1].pose.position.x = math.nan
     with pytest.raises(ValueError, match='finite'):
         markers_to_moving(k, bad)
+
+
+@pytest.mark.parametrize('k', [2, 3])
+def test_a_body_round_trips_signs_off_and_a_malformed_one_is_refused(k):
+    """bodies_topic (docs/swarm.md): the body as sent comes back; a sign-off names the robot; a cube without its
+    arrow, or a NaN that reaches Bodies, is refused."""
+    position, velocity = np.arange(1.0, k + 1), np.linspace(-1.0, 1.0, k)
+    msg = body_to_markers(k, '/uav2', position, velocity, 0.4, Time(sec=3, nanosec=250_000_000))
+    assert {m.ns for m in msg.markers} == {'/uav2'}
+    (name, p, v, size, stamp), = markers_to_bodies(k, msg)[0]
+    assert (name, size, stamp) == ('/uav2', 0.4, 3.25)
+    np.testing.assert_allclose(p, position)
+    np.testing.assert_allclose(v, velocity, atol=1e-12)
+    assert markers_to_bodies(k, body_signed_off('/uav2')) == ([], ['/uav2'])
+    del msg.markers[1]
+    with pytest.raises(ValueError, match='lack their cube or their arrow'):
+        markers_to_bodies(k, msg)
+    bad = body_to_markers(k, '/uav2', position, velocity, 0.4, Time())
+    bad.markers[0].pose.position.x = math.nan
+    with pytest.raises(ValueError, match='finite'):
+        Bodies().update(*markers_to_bodies(k, bad)[0][0])

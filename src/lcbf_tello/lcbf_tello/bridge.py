@@ -12,8 +12,12 @@
 - ~/takeoff, ~/land, ~/emergency (std_srvs/Trigger) wait on the link's worker thread, not the
   executor's; every command is retried command_retries times with command_timeout each, then reported.
 - SIGINT or SIGTERM: land if flying, close the sockets, exit 0.
+- drones (several from one process, station mode): one node per drone, named tello_bridge in the drone's
+  namespace, each with its own link, watchdogs, timeouts and services, sharing djitellopy's sockets; a
+  fleet lands together on shutdown (docs/swarm.md).
 Its watchdogs run on the wall clock, whatever use_sim_time says: the drone lives in real time.
 """
+import ipaddress
 import math
 import sys
 import time
@@ -24,6 +28,7 @@ from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import BatteryState
 from std_srvs.srv import Trigger
 
@@ -45,8 +50,12 @@ AGE_LOGGED_CHANGE = 0.02    # s: the telemetry age is logged again when its esti
 
 
 class TelloBridge(Node):
-    def __init__(self, **node_options):
-        super().__init__('tello_bridge', **node_options)
+    def __init__(self, host=None, namespace=None, origin=None, **node_options):
+        """host, namespace, origin: one drone of a fleet (`drones`), in place of tello_host, the node's namespace
+        and origin."""
+        overrides = [Parameter(name, value=value) for name, value in (('tello_host', host), ('origin', origin))
+                     if value is not None]
+        super().__init__('tello_bridge', namespace=namespace, parameter_overrides=overrides, **node_options)
         self.params = declare(self, 'tello_bridge')
         p = self.params
         self.model = model_from({'model': 'tello_translational', 'model_constants': p['model_constants']})
@@ -248,8 +257,44 @@ class TelloBridge(Node):
         self.link.close()
 
 
+def fleet(entries, origin):
+    """[(address, namespace, origin (3,))] of the `drones` entries 'ADDRESS NAMESPACE [X Y Z]'; ValueError naming
+    an entry that is not one, or an address or namespace given twice."""
+    drones = []
+    for entry in entries:
+        words = entry.split()
+        if len(words) not in (2, 5) or not words[1].startswith('/'):
+            raise ValueError(f"tello_bridge: drones entry {entry!r} is not 'ADDRESS /NAMESPACE [X Y Z]'")
+        try:
+            at = [float(v) for v in words[2:]] or list(origin)
+            ipaddress.ip_address(words[0])
+        except ValueError as e:
+            raise ValueError(f'tello_bridge: drones entry {entry!r}: {e}') from None
+        drones.append((words[0], words[1], at))
+    for column, what in ((0, 'address'), (1, 'namespace')):
+        names = [d[column] for d in drones]
+        if len(set(names)) != len(names):
+            raise ValueError(f'tello_bridge: drones gives an {what} twice: {names}')
+    return drones
+
+
+def make_bridges():
+    """The bridge of tello_host, or one per entry of `drones` (read on a node of its own, then destroyed)."""
+    reader = Node('tello_bridge')
+    try:
+        params = declare(reader, 'tello_bridge')
+    finally:
+        reader.destroy_node()
+    entries = [e for e in params['drones'] if e.strip()]
+    if not entries:
+        return TelloBridge()
+    return [TelloBridge(host, namespace, origin) for host, namespace, origin in fleet(entries, params['origin'])]
+
+
 def main(args=None):
-    return spin_node(TelloBridge, args, executor=lambda: QueuedTaskSafeExecutor(num_threads=3))
+    # Three threads a drone (a service waiting on the link, the timers, the subscriptions) would do; eight serve a
+    # fleet of any size, whose services are called one at a time.
+    return spin_node(make_bridges, args, executor=lambda: QueuedTaskSafeExecutor(num_threads=8))
 
 
 if __name__ == '__main__':

@@ -11,6 +11,7 @@ every 0.1 s): half of it is the link's one-way delay, which the bridge adds to t
 """
 import collections
 import statistics
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -23,8 +24,16 @@ ROUND_TRIPS = 9          # commands whose round trips the telemetry's age is tak
 
 
 class TelloLink:
+    """One drone's link.  djitellopy shares one command socket and one state socket between every drone of the
+    process (its module globals), routing replies and state packets by the sender's address: several links,
+    one per drone address, fly a fleet from one process (station mode).  The last link closed closes it."""
+
+    open_links, _count_lock = 0, threading.Lock()
+
     def __init__(self, host, command_timeout=2, retries=2):
         self.tello = Tello(host, retry_count=1)
+        with TelloLink._count_lock:
+            TelloLink.open_links += 1
         self.timeout, self.retries = int(command_timeout), int(retries)
         self.worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix='tello-link')
         self._last_state = None
@@ -82,8 +91,12 @@ class TelloLink:
         return from_fields(state)
 
     def close(self):
-        """Stop the worker and close djitellopy's command socket (its state thread is a daemon)."""
+        """Stop the worker; the last link closes djitellopy's command socket (its state thread is a daemon)."""
         self.worker.shutdown(wait=False, cancel_futures=True)
+        with TelloLink._count_lock:
+            TelloLink.open_links -= 1
+            if TelloLink.open_links > 0:
+                return
         try:
             tello_module.client_socket.close()
         except (AttributeError, OSError):
