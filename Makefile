@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH := $(CURDIR)/$(VENV)
 # What a user's shell has after `source install/setup.bash`: the installed packages, not the sources.
 INSTALLED := env -u PYTHONPATH bash -c '. install/setup.bash && exec "$$0" "$$@"'
 
-.PHONY: setup build test bench demo demo-tello demo-unknown sim reproduce navigation campaign unknown moving swarm soak certificates clean
+.PHONY: setup build test bench demo demo-tello demo-unknown demo-swarm demo-tello-swarm sim reproduce navigation campaign unknown moving swarm soak certificates clean
 
 setup: $(STAMP)
 
@@ -68,6 +68,12 @@ demo-unknown: build
 
 demo-tello: build
 	$(INSTALLED) $(PY) -m lcbf_tello.demo --out out/demo-tello
+
+demo-swarm: build
+	$(INSTALLED) $(PY) -m lcbf_ros.swarm_demo --out out/demo-swarm
+
+demo-tello-swarm: build
+	$(INSTALLED) $(PY) -m lcbf_tello.swarm_demo --out out/demo-tello-swarm
 
 sim: setup
 	$(PY) -m lcbf_core.cli --config config/uav3d_sim.yaml --out out/sim

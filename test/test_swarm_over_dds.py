@@ -14,6 +14,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from visualization_msgs.msg import MarkerArray
 
+from lcbf_core.swarm import separation
 from lcbf_ros.conversions import markers_to_bodies
 from lcbf_ros.processes import SUITE
 from lcbf_ros.qos import BODIES, GOAL, STREAM
@@ -30,23 +31,6 @@ def swap_points():
     angle = np.radians([0.0, 120.0, 240.0])
     offset = np.column_stack([3 * np.cos(angle), 3 * np.sin(angle), [1.0, -1.0, 1.0]])
     return CENTRE + offset, CENTRE - offset
-
-
-def separation(odom):
-    """The least centre distance minus two radii over every pair, the odom streams paired in time (each sample of
-    one robot with the latest of each other one, no older than 20 ms)."""
-    least = np.inf
-    for a in NAMES:
-        for b in NAMES:
-            if a >= b or not odom[a] or not odom[b]:
-                continue
-            tb = np.array([t for t, _ in odom[b]])
-            pb = np.array([p for _, p in odom[b]])
-            for t, p in odom[a]:
-                j = np.searchsorted(tb, t, 'right') - 1
-                if j >= 0 and t - tb[j] <= 0.02:
-                    least = min(least, float(np.linalg.norm(pb[j] - p)) - 2 * RADIUS)
-    return least
 
 
 @pytest.mark.timing
@@ -110,7 +94,8 @@ def test_three_robots_swap_places_without_touching(launch, domain_id, tmp_path):
             for name, goal in zip(NAMES, goals):
                 if name not in arrived and odom[name] and to_goal(name, goal) <= 0.5:
                     arrived[name] = odom[name][-1][0] - odom[name][0][0]
-        apart = separation(odom)
+        apart = separation({n: (np.array([t for t, _ in o]), np.array([p for _, p in o])) for n, o in odom.items()},
+                           RADIUS)
         print(f'three robots over DDS: arrived after {({n: round(t, 1) for n, t in arrived.items()})} s; '
               f'least separation {apart:.3f} m')
         assert sorted(arrived) == sorted(NAMES), {n: round(float(to_goal(n, g)), 2) for n, g in zip(NAMES, goals)}

@@ -31,5 +31,6 @@ setup(
         'safety_filter = lcbf_ros.safety_filter_node:main',
         'sim_plant = lcbf_ros.sim_plant:main',
         'demo = lcbf_ros.demo:main',
+        'demo_swarm = lcbf_ros.swarm_demo:main',
     ]},
 )

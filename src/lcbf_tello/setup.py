@@ -21,5 +21,6 @@ setup(
         'tello_bridge = lcbf_tello.bridge:main',
         'tello_emulator = lcbf_tello.emulator:main',
         'demo = lcbf_tello.demo:main',
+        'demo_swarm = lcbf_tello.swarm_demo:main',
     ]},
 )

@@ -283,3 +283,24 @@ def fly_swarm(config, world, starts, goals, seed, duration=None, progress=None):
                        goal_tolerance=config['planner']['goal_tolerance'], seed=seed, moving=moving,
                        progress=progress)
     return planners[0].model, result
+
+
+def separation(tracks, robot_radius, max_gap=0.05):
+    """The least centre distance minus two robot radii between any two of `tracks` ({name: (times (T,),
+    positions (T, k))}, each sorted by time, recorded apart: over DDS, by emulators): each sample of one robot
+    against the other's position interpolated linearly to its time, between two samples no more than max_gap s
+    apart (odom at 100 Hz: 0.05 s covers a lost message); inf without such a pair."""
+    least, names = math.inf, sorted(tracks)
+    for a in names:
+        for b in names:
+            (ta, pa), (tb, pb) = tracks[a], tracks[b]
+            if a >= b or len(ta) == 0 or len(tb) < 2:
+                continue
+            j = np.clip(np.searchsorted(tb, ta, 'right') - 1, 0, len(tb) - 2)
+            inside = (ta >= tb[j]) & (ta <= tb[j + 1]) & (tb[j + 1] - tb[j] <= max_gap)
+            if inside.any():
+                j, t = j[inside], ta[inside]
+                w = ((t - tb[j]) / np.maximum(tb[j + 1] - tb[j], 1e-12))[:, None]
+                gaps = np.linalg.norm((1 - w) * pb[j] + w * pb[j + 1] - pa[inside], axis=1)
+                least = min(least, float(gaps.min()) - 2 * robot_radius)
+    return least

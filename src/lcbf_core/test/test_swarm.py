@@ -8,7 +8,7 @@ import pytest
 
 from lcbf_core import CubeWorld, cli
 from lcbf_core.params import ConfigError
-from lcbf_core.swarm import STILL_SPEED, Bodies, swap_points
+from lcbf_core.swarm import STILL_SPEED, Bodies, separation, swap_points
 
 CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config'
 
@@ -105,3 +105,26 @@ def test_the_swarm_refuses_what_it_does_not_fly(tmp_path, capsys):
     err = capsys.readouterr().err
     assert '--swarm' in err and '--start' in err
     assert cli.main(['--config', str(CONFIG / 'planar_sim.yaml'), '--swarm-radius', '3', '--out', str(tmp_path)]) == 2
+
+
+def test_the_separation_of_recorded_tracks_is_the_brute_force_pairing():
+    """separation (the demos' and the DDS test's figure) against loops over every sample and every bracket of
+    the other track's samples, interpolated by hand."""
+    rng = np.random.default_rng(2)
+    tracks = {}
+    for name in ('/a', '/b', '/c'):
+        t = np.cumsum(rng.uniform(0.005, 0.06, 150))           # some gaps over max_gap: those are not used
+        tracks[name] = (t, rng.uniform(0, 6, (150, 3)))
+    least = np.inf
+    for a in tracks:
+        for b in tracks:
+            if a >= b:
+                continue
+            tb, pb = tracks[b]
+            for t, p in zip(*tracks[a]):
+                for i in range(len(tb) - 1):
+                    if tb[i] <= t <= tb[i + 1] and tb[i + 1] - tb[i] <= 0.05:
+                        w = (t - tb[i]) / (tb[i + 1] - tb[i])
+                        least = min(least, np.linalg.norm((1 - w) * pb[i] + w * pb[i + 1] - p) - 0.4)
+    assert np.isfinite(least) and separation(tracks, 0.2) == pytest.approx(least)
+    assert separation({'/a': tracks['/a']}, 0.2) == np.inf

@@ -2,6 +2,7 @@
 three Tello emulators, each in a network namespace of its own at its own address (station mode behind one
 router).  Each drone has its node in its namespace, its rc stream and its watchdogs: one drone's lost link
 is reported for that drone only, and the others fly on; on shutdown every drone lands."""
+import json
 import os
 import shutil
 import signal
@@ -96,3 +97,18 @@ def test_one_bridge_flies_three_drones_and_a_lost_link_is_that_drones_alone(tmp_
         log.close()
         for tello in tellos:
             tello.remove()
+
+
+def test_three_tellos_swap_places_in_the_room(tmp_path, node_env):
+    """`ros2 run lcbf_tello demo_swarm`, from outside the workspace: one bridge, three emulators, a filter and a
+    planner per drone; every drone arrives, none touches a cube, a wall or another (on the emulators' truth)."""
+    code = subprocess.run([executable('lcbf_tello', 'demo_swarm', node_env)], env=node_env, cwd=tmp_path,
+                          timeout=300).returncode
+    summary = json.loads((tmp_path / 'out' / 'demo-tello-swarm' / 'summary.json').read_text())
+    print(f"three tellos: times {[r['time_to_goal_s'] for r in summary['robots']]} s, min separation "
+          f"{summary['min_separation_m']} m, min clearance {summary['min_clearance_m']} m")
+    assert code == 0 and summary['clearance_from'] == 'emulator true positions'
+    assert [r['reached_goal'] for r in summary['robots']] == [True] * 3
+    assert summary['robot_collisions'] == 0 and 0 < summary['min_separation_m'] < 2.0    # they met, apart
+    assert summary['min_clearance_m'] > 0 and not summary['collided']
+    assert all(c == 0 for c in summary['node_exit_codes'].values())
