@@ -13,7 +13,6 @@ h_true_min is 5x closer to zero with the observer than off.  The model-error ban
 they fly the filter without its margin for model error (disturbance_bound 0), which the guarantee does not
 cover; the margin's own figures are in docs/safety.md, not yet bands of this campaign.
 """
-import json
 import os
 import sys
 
@@ -29,7 +28,7 @@ from lcbf_core.params import load_config  # noqa: E402
 from lcbf_core.world import CubeWorld  # noqa: E402
 
 from navigation import start_and_goal  # noqa: E402  (scripts/, beside this file)
-from reproduce import campaign_arguments, fly_all  # noqa: E402
+from reproduce import campaign_arguments, fly_all, write_table  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 # (config, map edge (m), cube counts: sparse, medium, dense); 2 m cubes as in Table I
@@ -170,13 +169,9 @@ def main():
     text = '\n'.join([f'Produced by `make campaign` ({len(runs)} runs, longest flight {DURATION:.0f} s; random maps '
                       f'of {WORLDS[0][2]} cubes in 2D and {WORLDS[1][2]} in 3D, 2 m cubes; both nominals).', '',
                       markdown(rows), *lines, '', '![h_true_min per run](campaign.png)']) + '\n'
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, 'campaign.md'), 'w') as fh:
-        fh.write(text)
-    with open(os.path.join(args.out, 'campaign.json'), 'w') as fh:
-        json.dump({'rows': rows, 'runs': sorted(runs, key=lambda r: (*band_of(r), r['seed']))}, fh, indent=1)
+    write_table(args.out, 'campaign', text,
+                {'rows': rows, 'runs': sorted(runs, key=lambda r: (*band_of(r), r['seed']))})
     figure(runs, rows, os.path.join(args.out, 'campaign.png'))
-    print(text)
     return 0 if ok else 1
 
 

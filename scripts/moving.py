@@ -9,7 +9,6 @@ Proven unavoidable (lcbf_core/reach.py): from the true state at the first update
 cube near the collision, the box of every position reachable with inputs in the box lies inside the obstacles
 at some time.  Every other collision counts against the filter; the static filter's are shown as they are.
 """
-import json
 import os
 import sys
 
@@ -20,7 +19,7 @@ from lcbf_core.factory import truth_from
 from lcbf_core.params import load_config
 
 from navigation import start_and_goal  # scripts/, beside this file
-from reproduce import campaign_arguments, fly_all
+from reproduce import campaign_arguments, fly_all, write_table
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIGS = ('uav3d_moving.yaml', 'planar_moving.yaml')
@@ -82,13 +81,8 @@ def main():
                       f"clearance={r[4]['min_clearance_m']}")
     rows = rows_of(results)
     text = markdown(rows, seeds)
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, 'moving.md'), 'w') as fh:
-        fh.write(text)
-    with open(os.path.join(args.out, 'moving.json'), 'w') as fh:
-        json.dump({'rows': rows, 'runs': [dict(r[4], config=r[0], speed=r[1], filter=r[2]) for r in results]}, fh,
-                  indent=1)
-    print(text)
+    write_table(args.out, 'moving', text,
+                {'rows': rows, 'runs': [dict(r[4], config=r[0], speed=r[1], filter=r[2]) for r in results]})
     aware = [r for r in rows if r['filter'] == FILTERS[0]]
     ok = all(r['collisions'] == r['proven_unavoidable'] and r['reached'] >= 0.9 * r['runs'] for r in aware)
     return 0 if ok else 1

@@ -6,7 +6,6 @@ or more) and measurement noise of 0.005 (m, m/s, rad); lcbf-sim flies it.  Write
 docs/results/navigation.md and .json; exits 1 unless there are 0 collisions, >= 98% of the runs reach
 the goal and the demo flight's median time to goal is <= 0.6 x that of the bang-bang nominal.
 """
-import json
 import os
 import sys
 
@@ -17,7 +16,7 @@ from lcbf_core.factory import make_planner, world_from
 from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
 
-from reproduce import campaign_arguments, fly_all  # scripts/, beside this file
+from reproduce import campaign_arguments, fly_all, write_table  # scripts/, beside this file
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NOISE = 0.005
@@ -94,13 +93,8 @@ def main():
     lines += ['', f'Own maps, path_following: {reached * 100:.1f}% reached, {collisions} collisions in all runs; '
               f'demo flight median time to goal, path_following / bang_bang: {ratio:.2f}.']
     text = '\n'.join(lines) + '\n'
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, 'navigation.md'), 'w') as fh:
-        fh.write(text)
-    with open(os.path.join(args.out, 'navigation.json'), 'w') as fh:
-        json.dump({'rows': rows, 'reached_fraction': reached, 'collisions': collisions, 'time_ratio': ratio}, fh,
-                  indent=2)
-    print(text)
+    write_table(args.out, 'navigation', text,
+                {'rows': rows, 'reached_fraction': reached, 'collisions': collisions, 'time_ratio': ratio}, indent=2)
     return 0 if collisions == 0 and reached >= 0.98 and ratio <= 0.6 else 1
 
 

@@ -120,6 +120,16 @@ def fly_all(function, jobs, processes, describe):
     return results
 
 
+def write_table(out, name, text, data, indent=1):
+    """<out>/<name>.md (the table's text, also printed) and <out>/<name>.json (data) of a long run."""
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, f'{name}.md'), 'w') as fh:
+        fh.write(text)
+    with open(os.path.join(out, f'{name}.json'), 'w') as fh:
+        json.dump(data, fh, indent=indent)
+    print(text)
+
+
 def campaign_arguments(doc):
     """--seeds, --out and --jobs of a seeded campaign (this one and scripts/navigation.py)."""
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])

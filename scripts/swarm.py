@@ -5,7 +5,6 @@ also flies its start and goal alone, for the time against flying alone.  Writes 
 exits 1 unless every row has 0 robot-robot and 0 cube collisions, >= 95% of the robots arrive and the median
 time to goal is at most 1.5x the robot's alone.
 """
-import json
 import os
 import sys
 
@@ -16,7 +15,7 @@ from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
 from lcbf_core.swarm import fly_swarm, swap_points
 
-from reproduce import campaign_arguments, fly_all  # scripts/, beside this file
+from reproduce import campaign_arguments, fly_all, write_table  # scripts/, beside this file
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENARIOS = (('planar swap', 'planar_sim.yaml', 'maps/arena_2d.yaml'),
@@ -94,12 +93,8 @@ def main():
                       f"{[x['time_ratio'] for x in r[3]['robots']]}")
     rows = rows_of(results)
     text = markdown(rows, args.seeds)
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, 'swarm.md'), 'w') as fh:
-        fh.write(text)
-    with open(os.path.join(args.out, 'swarm.json'), 'w') as fh:
-        json.dump({'rows': rows, 'runs': [dict(r[3], scenario=r[0], robots_n=r[1]) for r in results]}, fh, indent=1)
-    print(text)
+    write_table(args.out, 'swarm', text,
+                {'rows': rows, 'runs': [dict(r[3], scenario=r[0], robots_n=r[1]) for r in results]})
     return 0 if all(passed(r) for r in rows) else 1
 
 

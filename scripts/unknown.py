@@ -5,7 +5,6 @@ through the simulated sensor (--unknown).  Writes docs/results/unknown.md and .j
 unknown flights have 0 collisions, >= 90% reach the goal and a median time to goal <= 1.5x the known
 flights' (same seeds).
 """
-import json
 import os
 import sys
 
@@ -16,7 +15,7 @@ from lcbf_core.factory import truth_from
 from lcbf_core.params import load_config
 
 from navigation import start_and_goal  # scripts/, beside this file
-from reproduce import campaign_arguments, fly_all
+from reproduce import campaign_arguments, fly_all, write_table
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIGS = ('uav3d_unknown.yaml', 'planar_sim.yaml')
@@ -65,12 +64,8 @@ def main():
                      f"{r['min_clearance_m']:.3f} | {r['h_true_min']:.3f} | {t} | {ratio} | "
                      f"{r['filter_step_ms_p99']:.2f} |")
     text = '\n'.join(lines) + '\n'
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, 'unknown.md'), 'w') as fh:
-        fh.write(text)
-    with open(os.path.join(args.out, 'unknown.json'), 'w') as fh:
-        json.dump({'rows': rows, 'runs': [dict(r[3], config=r[0], unknown=r[2]) for r in results]}, fh, indent=1)
-    print(text)
+    write_table(args.out, 'unknown', text,
+                {'rows': rows, 'runs': [dict(r[3], config=r[0], unknown=r[2]) for r in results]})
     return 0 if ok else 1
 
 
