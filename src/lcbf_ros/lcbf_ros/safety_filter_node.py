@@ -2,8 +2,9 @@
 
 Commands are the model's inputs on cmd/nominal -> cmd/safe (Vector3Stamped), or for a velocity model
 velocity set-points on cmd_vel_nominal -> cmd_vel (TwistStamped or Twist; lcbf_ros.commands).
-A command goes out as soon as a fresh odom arrives (at most one per half
-switch period), so the state-to-command latency is one filter step; a timer,
+A command goes out as soon as a fresh odom arrives (odom sends at most one per half
+switch period; one just after a timer fill sends its own too), so the state-to-command latency is one
+filter step; a timer,
 restarted by every odom to tick FILL_AFTER periods after it and then every
 switch_period, sends one only in the gaps, so the command keeps its rate when odom slows or
 stops, and never comes from an older state than the newest received.  Every command carries the stamp of
@@ -76,7 +77,7 @@ class SafetyFilterNode(Node):
         self.x = self.x_time = self.x_stamp = None
         self.yaw = 0.0
         self.nominal = self.u_nom_time = None
-        self.last_publish = -np.inf
+        self.last_odom_publish = -np.inf        # when an odom last sent a command (the timer's fills aside)
         self.published = 0
         self.last_tick = None
         self.tick_intervals = collections.deque(maxlen=1000)     # for the timer's period jitter
@@ -145,7 +146,10 @@ class SafetyFilterNode(Node):
         self.timer.timer_period_ns = self.fill_after_ns
         self.timer.reset()
         self.last_tick = None
-        if self.x_time - self.last_publish >= 0.5 * self.period:
+        # At most one command per half period from odom (a burst of odoms sends one), but always one for an odom
+        # after a fill: the timer's command came from the state before it.
+        if self.x_time - self.last_odom_publish >= 0.5 * self.period:
+            self.last_odom_publish = self.x_time
             self.publish()
 
     def on_nominal(self, command):
@@ -175,7 +179,6 @@ class SafetyFilterNode(Node):
             self.use_map(*ready)
         self.clock_now = clock = self.get_clock().now()
         now, self.now_stamp = clock.nanoseconds * 1e-9, clock.to_msg()
-        self.last_publish = now
         stamp = self.now_stamp
         if self.filter is None:
             return self.send(self.model.u_eq, stamp, 'no_map', diagnostics.WARN, 'no map yet: hover')

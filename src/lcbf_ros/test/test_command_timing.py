@@ -30,15 +30,14 @@ def scripted(node):
 
     def record():
         sent.append((clock[0], node.x_time))
-        node.last_publish = clock[0]
     node.publish = record
     return clock, sent
 
 
 def test_each_command_comes_from_the_newest_odom_and_the_timer_only_fills_a_silent_period(node):
     """Ticks 0.1 ms before each odom (the phase that locked the old timer onto the state of the period
-    before): every odom but the first (0.1 ms after the first tick's, before any odom) gets its command, and
-    the timer sends no other.  Then odom stops: the timer keeps 100 Hz."""
+    before): every odom gets its command, the first too (0.1 ms after the first tick's, which had no state),
+    and the timer sends no other.  Then odom stops: the timer keeps 100 Hz."""
     clock, sent = scripted(node)
     for i in range(100):
         clock[0] = i * 0.01 - 1e-4
@@ -46,7 +45,7 @@ def test_each_command_comes_from_the_newest_odom_and_the_timer_only_fills_a_sile
         clock[0] = i * 0.01 + (3e-4 if i % 7 == 3 else 0.0)          # now and then a little late
         node.on_odom(Odometry())
     by_odom = [t for t, x_time in sent if x_time == t]
-    assert len(by_odom) == 99 and len(sent) == 100, sent[:5]          # the first odom: just after the first tick
+    assert len(by_odom) == 100 and len(sent) == 101, sent[:5]         # and the first tick's, with no state
     clock[0] = 1.0
     silent = []
     for i in range(1, 101):
@@ -54,7 +53,7 @@ def test_each_command_comes_from_the_newest_odom_and_the_timer_only_fills_a_sile
         before = len(sent)
         node.on_timer()
         silent.append(len(sent) - before)
-    assert sum(silent) >= 99 and np.all(np.array([t for t, _ in sent[100:]]) > 0.99)
+    assert sum(silent) >= 99 and np.all(np.array([t for t, _ in sent[101:]]) > 0.99)
 
 
 def test_odom_at_90_hz_gets_a_command_each_from_the_newest_state_and_no_bursts(node):
@@ -98,3 +97,15 @@ def test_each_odom_restarts_the_timer_to_tick_in_its_gap_then_every_period(node)
     node.on_timer()
     assert len(sent) == 2 and sent[1][0] == clock[0]
     assert 0.9 * node.period < node.timer.time_until_next_call() * 1e-9 <= node.period
+
+
+def test_an_odom_just_after_a_fill_gets_its_own_command(node):
+    """Odom 16 ms after the last (a lost one): the timer fills at 15 ms from the old state, and the odom 1 ms
+    later still gets a command from its own, fresh state (the half-period limit counts odom's commands only)."""
+    clock, sent = scripted(node)
+    node.on_odom(Odometry())
+    clock[0] = FILL_AFTER * node.period
+    node.on_timer()
+    clock[0] = 0.016
+    node.on_odom(Odometry())
+    assert [x_time for _, x_time in sent] == [0.0, 0.0, 0.016]
