@@ -21,6 +21,7 @@
   <!-- djitellopy has no rosdep key: pip install djitellopy==2.5.0 (see the README) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-yaml</test_depend>
   <test_depend>builtin_interfaces</test_depend>
   <test_depend>mcap-ros2-support</test_depend>
 
