@@ -13,6 +13,7 @@ import numpy as np
 from lcbf_core.factory import truth_from
 from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
+from lcbf_core.sim import CLEARANCE_RANGE
 from lcbf_core.swarm import fly_swarm, swap_points
 
 from reproduce import campaign_arguments, fly_all, write_table  # scripts/, beside this file
@@ -65,16 +66,17 @@ def rows_of(results):
 def markdown(rows, seeds):
     lines = [f'Produced by `make swarm` ({seeds} seeds per row, each a turn of the circle; no noise, no delay). '
              'Time ratio: each robot\'s time to goal in the swap over its time flying the same start and goal '
-             'alone.', '',
+             'alone. Min clearance: to the cubes (-: none came within 2 m, as in the empty arenas).', '',
              '| scenario | robots | runs | arrived | robot-robot collisions | cube collisions | min separation (m) '
              '| min clearance (m) | time ratio, median | time ratio, max | filter step p99, worst run (ms) |',
              '|---|---|---|---|---|---|---|---|---|---|---|']
     for r in rows:
         median = '-' if r['time_ratio_median'] is None else f"{r['time_ratio_median']:.2f}"
         worst = '-' if r['time_ratio_max'] is None else f"{r['time_ratio_max']:.2f}"
+        clearance = '-' if r['min_clearance_m'] >= CLEARANCE_RANGE else f"{r['min_clearance_m']:.3f}"
         lines.append(f"| {r['scenario']} | {r['robots']} | {r['runs']} | {r['arrived']}/{r['robot_flights']} | "
                      f"{r['robot_collisions']} | {r['cube_collisions']} | {r['min_separation_m']:.3f} | "
-                     f"{r['min_clearance_m']:.3f} | {median} | {worst} | {r['filter_step_ms_p99']:.2f} |")
+                     f"{clearance} | {median} | {worst} | {r['filter_step_ms_p99']:.2f} |")
     return '\n'.join(lines) + '\n'
 
 

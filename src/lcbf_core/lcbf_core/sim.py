@@ -13,6 +13,9 @@ from .world import cube_gaps
 PROOF_SLACK = 0.5
 # The moving cubes within this distance (m) of the robot when it collides are the ones it may have been hit by.
 NEAR_COLLISION = 2.0
+# m: how far beyond the robot's radius the clearance to the static cubes is looked for; a min_clearance_m of this
+# means none came nearer.
+CLEARANCE_RANGE = 2.0
 
 
 def rk4_step(model, x, u, dt, d=None):
@@ -128,7 +131,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     unavoidable = None
     active_h = getattr(safety, 'active_h', lambda x, t: np.nan)          # baselines have no active CBF
     min_clearance, collided, reached, t_goal, left, deferred = np.inf, False, False, np.nan, False, 0
-    search = 2.0 + robot_radius
+    search = CLEARANCE_RANGE + robot_radius
     n_steps = int(round(duration / control_period))
     for i in range(n_steps):
         t = i * control_period

@@ -14,7 +14,7 @@ import numpy as np
 from .factory import make_filter, make_moving, make_planner, walled
 from .moving import MovingCubes, MovingTruth, joined
 from .params import ConfigError
-from .sim import ScenarioResult, outside_map, rk4_step
+from .sim import CLEARANCE_RANGE, ScenarioResult, outside_map, rk4_step
 
 # m/s: a robot slower than this (hovering, waiting, arrived) is routed around by every planner, whatever the names.
 STILL_SPEED = 0.1
@@ -191,7 +191,7 @@ def run_swarm(model, world, filters, planners, starts, goals, duration, control_
     cubes = None if moving is None else moving.cubes
     plan_period = 0.1 if moving is None else moving.update_period
     next_body = next_plan = 0.0
-    search = 2.0 + robot_radius
+    search = CLEARANCE_RANGE + robot_radius
     n_steps = int(round(duration / control_period))
     for step in range(n_steps):
         t = step * control_period
