@@ -29,9 +29,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Vector3Stamped
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from visualization_msgs.msg import MarkerArray
 
 from lcbf_ros.processes import SUITE, sourced_environment, start_nodes, stop_nodes
-from lcbf_ros.qos import STREAM
+from lcbf_ros.qos import BODIES, STREAM
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOMAIN = 91
@@ -59,6 +60,8 @@ class Probe:
             self.node.create_subscription(Vector3Stamped, topic, self.on_cmd(topic), STREAM)
         # /cmd/safe has two readers, sim_plant and this probe; a write costs per reader, so the relay's has two.
         self.node.create_subscription(Vector3Stamped, '/bench/relay', lambda msg: None, STREAM)
+        # The filter's body on /swarm/bodies has two readers, the filter and the relay; the relay's, one: this probe.
+        self.node.create_subscription(MarkerArray, '/bench/relay_bodies', lambda msg: None, BODIES)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self.on_diag, 50)
         self.goal = self.node.create_publisher(PoseStamped, '/goal_pose', STREAM)
 

@@ -2,7 +2,9 @@
 into a stamped command.
 
 It subscribes to what safety_filter does (/odom and /cmd/nominal best effort, depth 1; map/obstacles latched;
-map/moving), ticks a timer at 100 Hz, and for each /odom publishes a Vector3Stamped with the same stamp on
+map/moving; /swarm/bodies, where it hears the filter's body), ticks a timer at 100 Hz, sends a body (a cube and
+an arrow, on /bench/relay_bodies) from a timer at body_period's 20 Hz as the filter does, and for each /odom
+publishes a Vector3Stamped with the same stamp on
 /bench/relay and a JointState of as many fields as safety_filter/state on /bench/relay_state; every 10th a
 one-marker MarkerArray (safety_filter/level_set's rate) and every 100th a DiagnosticArray (/diagnostics', 1 Hz).
 So the latency and CPU it costs are rclpy and DDS alone for the same entities and the same messages, measured
@@ -12,13 +14,15 @@ costs in proportion to the entities it waits on.
 import sys
 
 import rclpy
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker, MarkerArray
 
-from lcbf_ros.qos import LATCHED, NEWEST, STREAM
+from lcbf_ros.conversions import body_to_markers
+from lcbf_ros.qos import BODIES, LATCHED, NEWEST, STREAM
 from lcbf_ros.safety_filter_node import STATE_FIELDS
 from lcbf_ros.spin import spin_node
 
@@ -50,7 +54,11 @@ def relay_node():
     node.create_subscription(Vector3Stamped, '/cmd/nominal', lambda m: latest.update(nominal=m), NEWEST)
     node.create_subscription(MarkerArray, '/map/obstacles', lambda m: latest.update(map=m), LATCHED, raw=True)
     node.create_subscription(MarkerArray, '/map/moving', lambda m: latest.update(moving=m), STREAM)
+    node.create_subscription(MarkerArray, '/swarm/bodies', lambda m: latest.update(bodies=m), BODIES)
+    body_pub = node.create_publisher(MarkerArray, '/bench/relay_bodies', STREAM)
+    body = body_to_markers(3, '/bench_relay', [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.4, Time())
     node.create_timer(0.01, lambda: None)
+    node.create_timer(0.05, lambda: body_pub.publish(body))
     return node
 
 
