@@ -22,7 +22,8 @@ def test_shipped_maps_load():
     assert len(maps) >= 4
     for path in maps:
         world = load_map(path)
-        assert len(world) > 0 and world.bounds is not None
+        empty = path.name.startswith('arena_')           # the swap's arenas: robots among robots alone
+        assert (len(world) == 0) == empty and world.bounds is not None, path.name
 
 
 def test_good_map_and_random_block_repeat(tmp_path):

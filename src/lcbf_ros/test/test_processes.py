@@ -341,32 +341,37 @@ def test_merge_install_installs_the_configs_too(tmp_path):
 
 @pytest.mark.timing
 def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch, domain_id, tmp_path):
-    """Two suites on one graph, each flying to its goal: each robot closes 2 m on its goal while its
-    cmd/safe keeps 70-105 Hz (eight nodes and the probe on two cores; one suite's 95-105 Hz is asserted by
-    test_cmd_safe_rate_and_fallback_when_the_plant_dies).  The shipped file's sections are keyed /**/<node>: a bare
-    key reaches the root namespace only, and the nodes would fly their defaults (the filter refuses those)."""
+    """Two suites on one graph, each flying to its goal from its own corner of the room: each robot closes 2 m on
+    its goal while its cmd/safe keeps 70-105 Hz (eight nodes and the probe on two cores; one suite's 95-105 Hz is
+    asserted by test_cmd_safe_rate_and_fallback_when_the_plant_dies), and each filter's body is on /swarm/bodies
+    (the robots see each other: docs/swarm.md).  The shipped file's sections are keyed /**/<node>: a bare key
+    reaches the root namespace only, and the nodes would fly their defaults (the filter refuses those)."""
     from geometry_msgs.msg import PoseStamped
     # The planners at 20 Hz (as a velocity source would run) leave the filters their rate: at 100 Hz they
     # starved both filters to 92 Hz here.
     slower_planner = {'planner': ['-p', 'command_period:=0.05'], 'safety_filter': ['-p', 'nominal_timeout:=0.2']}
     procs = {}
+    starts = {'uav1': [1.5, 1.5, 1.5], 'uav2': [8.5, 1.5, 1.5]}
+    goals = {'uav1': np.array([8.5, 8.5, 8.5]), 'uav2': np.array([1.5, 8.5, 8.5])}
     for ns in ('uav1', 'uav2'):
-        suite_procs = launch(small_config, ros_args=['-r', f'__ns:=/{ns}'], extra_args=slower_planner,
-                             log_dir=tmp_path / ns)
+        extra = dict(slower_planner, sim_plant=['-p', f"start:=[{','.join(map(str, starts[ns]))}]"])
+        suite_procs = launch(small_config, ros_args=['-r', f'__ns:=/{ns}'], extra_args=extra, log_dir=tmp_path / ns)
         procs.update({f'/{ns}/{name}': p for name, p in suite_procs.items()})
     probe = Probe(domain_id)
     try:
-        goal_at = np.array([8.5, 8.5, 8.5])
-        goal = PoseStamped()
-        goal.header.frame_id = 'map'
-        goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = map(float, goal_at)
+        messages = {}
+        for ns, goal_at in goals.items():
+            messages[ns] = PoseStamped()
+            messages[ns].header.frame_id = 'map'
+            messages[ns].pose.position.x, messages[ns].pose.position.y, messages[ns].pose.position.z = map(float,
+                                                                                                           goal_at)
         stamps, to_goal, goal_pubs = {}, {}, {}
         for ns in ('uav1', 'uav2'):
             stamps[ns], to_goal[ns] = [], []
             probe.node.create_subscription(Vector3Stamped, f'/{ns}/cmd/safe',
                                            lambda m, ns=ns: stamps[ns].append(time.monotonic()), STREAM)
             probe.node.create_subscription(Odometry, f'/{ns}/odom', lambda m, ns=ns: to_goal[ns].append(
-                np.linalg.norm([m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] - goal_at)),
+                np.linalg.norm([m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] - goals[ns])),
                 STREAM)
             goal_pubs[ns] = probe.node.create_publisher(PoseStamped, f'/{ns}/goal_pose', STREAM)
         assert probe.spin_until(lambda: all(len(s) > 50 and to_goal[ns] for ns, s in stamps.items()), 40.0), \
@@ -376,8 +381,8 @@ def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch
         start = {ns: d[-1] for ns, d in to_goal.items()}
         t0 = time.monotonic()
         while time.monotonic() - t0 < 6.0:
-            for pub in goal_pubs.values():
-                pub.publish(goal)               # as RViz users do; the first may go before the planner hears
+            for ns, pub in goal_pubs.items():
+                pub.publish(messages[ns])       # as RViz users do; the first may go before the planner hears
             probe.spin_until(lambda: False, 0.5)
         rates = {ns: (len(s) - 1) / (s[-1] - s[0]) for ns, s in stamps.items()}
         closed = {ns: start[ns] - d[-1] for ns, d in to_goal.items()}
@@ -385,7 +390,7 @@ def test_two_suites_in_their_own_namespaces_share_one_graph(small_config, launch
               f'by {({ns: round(float(c), 2) for ns, c in closed.items()})} m in 6 s')
         topics = {name for name, _ in probe.node.get_topic_names_and_types()}
         assert '/cmd/safe' not in topics and '/odom' not in topics        # everything moved
-        assert {'/uav1/odom', '/uav2/odom', '/uav1/map/obstacles', '/diagnostics'} <= topics
+        assert {'/uav1/odom', '/uav2/odom', '/uav1/map/obstacles', '/diagnostics', '/swarm/bodies'} <= topics
         assert all(c >= 2.0 for c in closed.values()), closed
         assert all(70 <= r <= 105 for r in rates.values()), rates
         assert all(p.poll() is None for p in procs.values())
