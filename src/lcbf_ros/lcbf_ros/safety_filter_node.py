@@ -93,7 +93,7 @@ class SafetyFilterNode(Node):
         self.create_subscription(MarkerArray, 'map/obstacles', self.maps.submit, LATCHED, raw=True)
         subscribe_moving(self, self.model.k, self.throttle)
         subscribe_bodies(self, self.model.k, self.params, self.throttle)
-        self.name = self.get_namespace()          # the robot's name among the bodies
+        self.body_name = self.get_namespace()     # the robot's name among the bodies
         self.body_pub = None
         if self.params['bodies_topic']:
             self.body_pub = self.create_publisher(MarkerArray, self.params['bodies_topic'], STREAM)
@@ -198,7 +198,7 @@ class SafetyFilterNode(Node):
         if stale:
             self.throttle.warning(f"robots {', '.join(stale)} not heard from for over body_stale "
                                   f"({self.params['body_stale']} s): kept where last seen, growing by their last speed")
-        self.filter.set_moving(joined(self.moving, self.bodies.cubes(now, self.name)))
+        self.filter.set_moving(joined(self.moving, self.bodies.cubes(now, self.body_name)))
         t0 = time.perf_counter()
         out = self.filter.step(now, self.x, u_nom, stamp=self.measured_at(now))
         solve_ms = 1e3 * (time.perf_counter() - t0)
@@ -245,13 +245,13 @@ class SafetyFilterNode(Node):
         if self.x is None or self.now() - self.x_time > self.params['state_timeout'] or not np.all(np.isfinite(self.x)):
             return
         pos = list(self.model.position_index)
-        self.body_pub.publish(body_to_markers(self.model.k, self.name, self.x[pos], self.model.f(self.x)[pos],
+        self.body_pub.publish(body_to_markers(self.model.k, self.body_name, self.x[pos], self.model.f(self.x)[pos],
                                               body_size(self.params), self.x_stamp))
 
     def on_shutdown(self):
         self.maps.stop()
         if self.body_pub is not None:
-            self.body_pub.publish(body_signed_off(self.name))      # the others forget it, not grow it
+            self.body_pub.publish(body_signed_off(self.body_name))      # the others forget it, not grow it
 
     def timer_jitter_p99_ms(self):
         """p99 of |timer interval - switch_period| over the last 1000 intervals between ticks with no odom
