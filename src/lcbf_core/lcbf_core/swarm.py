@@ -53,9 +53,9 @@ class Bodies:
     def remove(self, name):
         self._bodies = {key: body for key, body in self._bodies.items() if key != name}
 
-    def stale(self, now):
-        """The names of the bodies older than stale_after at `now`."""
-        return sorted(name for name, body in self._bodies.items() if now - body[3] > self.stale_after)
+    def stale(self, now, own=None):
+        """The names of the bodies other than `own`'s older than stale_after at `now`."""
+        return sorted(name for name, body in self._bodies.items() if now - body[3] > self.stale_after and name != own)
 
     def cubes(self, now, own, planner=False):
         """MovingCubes of the bodies other than `own`'s (None when there are none).  planner: only those the

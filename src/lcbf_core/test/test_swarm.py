@@ -20,7 +20,7 @@ def test_a_fresh_body_moves_on_and_a_stale_one_stays_and_grows():
     np.testing.assert_allclose(cubes.centers, [[1.2, 2.0, 3.0]])
     np.testing.assert_allclose(cubes.velocities, [[1.0, 0.0, 0.0]])
     assert cubes.stamp == 10.2 and cubes.sizes.tolist() == [0.4]
-    assert bodies.stale(10.2) == [] and bodies.stale(11.0) == ['/a']
+    assert bodies.stale(10.2) == [] and bodies.stale(11.0) == ['/a'] and bodies.stale(11.0, own='/a') == []
     cubes = bodies.cubes(12.0, own='/me')       # 2 s old: where it was last seen, grown by 1 m/s * 2 s a side
     np.testing.assert_allclose(cubes.centers, [[1.0, 2.0, 3.0]])
     np.testing.assert_allclose(cubes.velocities, [[0.0, 0.0, 0.0]])

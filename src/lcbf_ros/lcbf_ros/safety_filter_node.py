@@ -194,7 +194,7 @@ class SafetyFilterNode(Node):
         u_nom = self.nominal.u if nominal_fresh else self.model.u_eq
         if self.moving is not None and now - self.moving.stamp > MOVING_STALE:
             self.throttle.warning(f'moving cubes {now - self.moving.stamp:.1f} s old: flying on their last velocities')
-        stale = self.bodies.stale(now)
+        stale = self.bodies.stale(now, self.body_name)
         if stale:
             self.throttle.warning(f"robots {', '.join(stale)} not heard from for over body_stale "
                                   f"({self.params['body_stale']} s): kept where last seen, growing by their last speed")

@@ -140,14 +140,15 @@ def _summary(rig, names, tracks, arrived, collided, world, radius, starts, goals
 
 
 def fly(rig, config_path, map_path, n, radius, out_dir, timeout, domain_id):
-    from lcbf_core.factory import model_from, truth_from
+    from lcbf_core.factory import model_from, truth_from, walled
     from lcbf_core.maps import load_map
     from lcbf_core.params import load_config
     from lcbf_core.swarm import swap_points
 
     config = load_config(config_path)
     model = model_from(config['safety_filter'])
-    world = load_map(map_path, model.k) if map_path else truth_from(config)
+    # The clearances count the walls as the filters do (a room's bounds_are_walls).
+    world = walled(load_map(map_path, model.k) if map_path else truth_from(config), config['safety_filter'])
     robot_radius = config['sim_plant']['robot_radius']
     starts, goals = swap_points(world, n, robot_radius, radius, config['lcbf_sim']['seed'])
     names = [f'/uav{i + 1}' for i in range(n)]

@@ -1,4 +1,5 @@
-"""demo-tello-swarm (lcbf_tello): several Tellos from one ground station swap places in the room.
+"""demo-tello-swarm (lcbf_tello): several Tellos from one ground station swap places in the 4 m room (its walls, not its
+cubes: maps/arena_room.yaml).
 
 One tello_bridge flies every drone (its `drones` list), each drone a Tello emulator on a test host of its own
 (lcbf_tello.testhost: a network namespace and an address each, as Tellos in station mode behind one router;
@@ -71,7 +72,7 @@ class TelloSwarm(swarm_demo.SimSwarm):
 
 
 def main(argv=None):
-    return swarm_demo.main(argv, TelloSwarm(), config='tello_hw.yaml', map_name='tello_room.yaml', robots=3,
+    return swarm_demo.main(argv, TelloSwarm(), config='tello_hw.yaml', map_name='arena_room.yaml', robots=3,
                            out='out/demo-tello-swarm', timeout=90.0)
 
 

@@ -101,7 +101,8 @@ def test_one_bridge_flies_three_drones_and_a_lost_link_is_that_drones_alone(tmp_
 
 def test_three_tellos_swap_places_in_the_room(tmp_path, node_env):
     """`ros2 run lcbf_tello demo_swarm`, from outside the workspace: one bridge, three emulators, a filter and a
-    planner per drone; every drone arrives, none touches a cube, a wall or another (on the emulators' truth)."""
+    planner per drone, in the 4 m room (its walls); every drone arrives, none touches a wall or another (on the
+    emulators' truth)."""
     code = subprocess.run([executable('lcbf_tello', 'demo_swarm', node_env)], env=node_env, cwd=tmp_path,
                           timeout=300).returncode
     summary = json.loads((tmp_path / 'out' / 'demo-tello-swarm' / 'summary.json').read_text())
