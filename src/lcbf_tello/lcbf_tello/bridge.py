@@ -292,9 +292,9 @@ def make_bridges():
 
 
 def main(args=None):
-    # Three threads: a service waiting on the link, the timers, the subscriptions; a fleet's services are called
-    # one at a time (each waits on its own drone's link worker, not on the executor).
-    return spin_node(make_bridges, args, executor=lambda: QueuedTaskSafeExecutor(num_threads=3))
+    # Three threads a drone (a service waiting on the link, the timers, the subscriptions) would do; eight serve a
+    # fleet of any size, whose services are called one at a time.
+    return spin_node(make_bridges, args, executor=lambda: QueuedTaskSafeExecutor(num_threads=8))
 
 
 if __name__ == '__main__':
