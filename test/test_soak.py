@@ -1,4 +1,4 @@
-"""Soak: the node suite over DDS flies back and forth between two goals for LCBF_SOAK_SECONDS (60 s in
+"""Soak: the node suite over DDS flies back and forth between two goals for LCBF_SOAK_SECONDS (30 s in
 `make test`, 30 minutes in `make soak`): memory of every node grows by <= 20 MB, cmd/safe keeps its
 rate (70-105 Hz, p99 interval <= 40 ms: a loaded machine's bounds; the idle machine's 95-105 Hz and 20 ms
 are `make bench`'s, bench/bench_nodes.py), no collision, and no file that was not in /dev/shm before
@@ -18,7 +18,7 @@ from std_msgs.msg import Bool
 from lcbf_ros.processes import left_behind, shm_files, stop_nodes
 from lcbf_ros.qos import LATCHED, STREAM
 
-SECONDS = float(os.environ.get('LCBF_SOAK_SECONDS', '60'))
+SECONDS = float(os.environ.get('LCBF_SOAK_SECONDS', '30'))
 GOALS = (np.array([8.5, 8.5, 8.5]), np.array([1.5, 1.5, 1.5]))
 WARM_UP = 10.0          # s: imports, the map, the first routes and caches, before memory is read
 

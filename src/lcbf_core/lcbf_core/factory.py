@@ -77,7 +77,8 @@ def make_planner(config, world, seed=None):
                           goal_tolerance=p['goal_tolerance'], approach_radius=p['approach_radius'],
                           seed=p['seed'] if seed is None else seed, nominal=p['nominal'],
                           carrot_level=p['carrot_level'], stall_time=p['stall_time'],
-                          stall_distance=p['stall_distance'], max_stalls=p['max_stalls'])
+                          stall_distance=p['stall_distance'], max_stalls=p['max_stalls'],
+                          stuck_retry=p['stuck_retry'])
 
 
 def make_baseline(method, config, world):

@@ -301,8 +301,11 @@ class LyapunovCBFFilter:
         # Without moving cubes (which lower D after the lookup), D only where a point can beat the active CBF and
         # the best found: bounded from the points computed, the argmax is exact and a cold step computes a fraction
         # of the box.  With them, the whole box, as the moving cubes' D is taken at the points that beat h_active.
+        # Moving cubes too far to lower D in the box (other robots across the room) count as none.
+        near = self.moving_margin.affects(self.moving, box.lo * self.dq, box.hi * self.dq, t)
+        moving = self.moving if near else None
         deadline = time.perf_counter() + self.step_budget if self.step_budget else None
-        D = self.cache.lookup(box.lo, box.hi, box.values, deadline, beat=h_active if self.moving is None else None)
+        D = self.cache.lookup(box.lo, box.hi, box.values, deadline, beat=h_active if moving is None else None)
         self.deferred = self.cache.left
         candidates = inside & (D > 0)                 # not the deferred or unneeded (nan) points
         self.n_candidates = int(np.count_nonzero(candidates))
@@ -310,9 +313,9 @@ class LyapunovCBFFilter:
             # No point is a candidate: keep the active only if it beats every point left uncomputed.
             return not self.deferred and bool((inside & np.isnan(D)).any())
         h = np.where(candidates, D - box.values, -np.inf)
-        if self.moving is not None:
+        if moving is not None:
             # Moving cubes only lower D: the points whose static h is not above the active one's cannot win.
-            D_moving = self.moving_margin.on_lattice(self.moving, box.lo, box.hi, self.dq, t, D, where=h > h_active)
+            D_moving = self.moving_margin.on_lattice(moving, box.lo, box.hi, self.dq, t, D, where=h > h_active)
             h = np.where(candidates & (D_moving > 0), D_moving - box.values, -np.inf)
         best = np.argmax(h)
         if h.flat[best] == -np.inf:                   # the moving cubes leave no candidate

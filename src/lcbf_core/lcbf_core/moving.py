@@ -133,6 +133,13 @@ class MovingMargin:
         gap = np.maximum(np.maximum(lo - centres, centres - hi) - half[:, None], 0.0)
         return 0.5 * self.lam * np.einsum('nd,nd->n', gap, gap) < self.reach(below + self.eps)
 
+    def affects(self, moving, lo, hi, t):
+        """Whether any of the moving cubes can lower D anywhere in the box lo..hi of positions at time t: D <= b - eps
+        (11), and s(m) - eps < b - eps needs m < reach(b) = RAMP_TO b, so a cube farther from the box than that
+        changes nothing there (the switch then searches as without moving cubes)."""
+        return moving is not None and len(moving) > 0 and bool(
+            self._near(moving.at(t), self._grown_half(moving), lo, hi, self.b - self.eps).any())
+
     def saturate(self, m, with_slope=True):
         """(s(m), ds/dm): b (1 - exp(-m/b)) up to RAMP_FROM b, a line of slope exp(-RAMP_FROM) on to b at
         RAMP_TO b, b beyond.  with_slope False: ds/dm may come back None (the switch's box needs s alone)."""

@@ -97,6 +97,8 @@ SECTIONS = {
               '(s; 0: off)', 0.0, 600.0),
         Param('stall_distance', 0.5, 'progress along the route that counts as progress (m)', 0.01, 100.0),
         Param('max_stalls', 3, 'stalls replanned around before the planner reports stuck', 0, 100),
+        Param('stuck_retry', 10.0, 'stuck this long (s), the planner forgets its stalls and plans afresh (what '
+              'blocked it, another robot, may have moved); 0: it holds until a new goal or map', 0.0, 3600.0),
         Param('seed', 0, 'seed of the random delta of the nominal (25)', 0, 2**31 - 1, read_only=True),
         Param('command_period', 0.01, 'period of the nominal command (s)', 0.001, 1.0, read_only=True),
         BODIES,
@@ -147,6 +149,9 @@ SECTIONS = {
               read_only=True),
         Param('body_period', 0.05, "how often this robot's body goes out on bodies_topic (s)", 0.005, 10.0,
               read_only=True),
+        Param('body_sigmas', 3.0, "this robot's body, and the others' bodies it avoids, grow on every side by this "
+              "many std. devs. of its odom's position (its pose covariance: a dead-reckoned robot drifts); 0: off "
+              '(docs/swarm.md)', 0.0, 10.0, read_only=True),
         Param('state_timeout', 0.05, 'state older than this is stale: fallback (s)', 1e-3, 10.0),
         Param('nominal_timeout', 0.0, 'nominal older than this is stale: filter hover (s); 0: the interface '
               'default, 0.05 for cmd/nominal, 0.5 for cmd_vel_nominal', 0.0, 10.0),

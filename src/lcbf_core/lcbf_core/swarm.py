@@ -57,8 +57,9 @@ class Bodies:
         """The names of the bodies other than `own`'s older than stale_after at `now`."""
         return sorted(name for name, body in self._bodies.items() if now - body[3] > self.stale_after and name != own)
 
-    def cubes(self, now, own, planner=False):
-        """MovingCubes of the bodies other than `own`'s (None when there are none).  planner: only those the
+    def cubes(self, now, own, planner=False, grow=0.0):
+        """MovingCubes of the bodies other than `own`'s (None when there are none), each grown by `grow` (m) on
+        every side (own's position uncertainty: body_sigmas).  planner: only those the
         planner of `own` routes around: the robots whose names sort before `own` and every robot that is still
         (STILL_SPEED).  A swap in which every robot routed around every other would have them all wait for each
         other; this way the later names get out of the earlier ones' way, and no one waits for one that is
@@ -67,7 +68,7 @@ class Bodies:
         at any time are the ones a new one would give (the filter keeps D per object)."""
         bodies = self._bodies                      # replaced, never changed in place: a callback may swap it
         built = self._built.get((own, planner))
-        if built is not None and built[0] is bodies and now - built[1] <= self.stale_after:
+        if built is not None and built[0] is bodies and now - built[1] <= self.stale_after and built[3] == grow:
             return built[2]
         centres, sizes, velocities = [], [], []
         for name, (centre, velocity, size, stamp) in sorted(bodies.items()):
@@ -76,13 +77,13 @@ class Bodies:
                 continue
             age = max(now - stamp, 0.0)
             if age > self.stale_after:
-                centres.append(centre), sizes.append(size + 2 * speed * age), velocities.append(0 * velocity)
+                centres.append(centre), sizes.append(size + 2 * (speed * age + grow)), velocities.append(0 * velocity)
             else:
-                centres.append(centre + velocity * age), sizes.append(size), velocities.append(velocity)
+                centres.append(centre + velocity * age), sizes.append(size + 2 * grow), velocities.append(velocity)
         cubes = MovingCubes(np.array(centres), sizes, np.array(velocities), now) if centres else None
         oldest = min((body[3] for body in bodies.values()), default=math.inf)
         # A stale body grows with time: rebuilt at every call (oldest -inf) while there is one.
-        self._built[own, planner] = bodies, (oldest if now - oldest <= self.stale_after else -math.inf), cubes
+        self._built[own, planner] = bodies, (oldest if now - oldest <= self.stale_after else -math.inf), cubes, grow
         return cubes
 
 

@@ -10,7 +10,7 @@ from lcbf_core.factory import make_filter, make_planner
 from lcbf_core.margin import BoxMargin
 from lcbf_core.moving import MovingCubes, MovingMargin, MovingTruth, frozen, joined
 from lcbf_core.params import load_config
-from lcbf_core.sim import run_scenario
+from lcbf_core.sim import rk4_step, run_scenario
 
 COUPLED = np.array([[2.0, 0.9, 0.3], [0.9, 1.5, -0.4], [0.3, -0.4, 1.0]])
 
@@ -154,6 +154,41 @@ def test_D_on_the_lattice_box_is_brute_force_at_every_point(M, k):
     np.testing.assert_allclose(D[known], expected[known], rtol=0, atol=1e-12)
     assert mm.on_lattice(None, lo, hi, dq, t, below) is not below and np.array_equal(
         mm.on_lattice(None, lo, hi, dq, t, below), below)
+
+
+@pytest.mark.parametrize('M', [COUPLED, np.diag([2.0, 1.5, 1.0])], ids=['coupled', 'diagonal'])
+def test_cubes_that_do_not_affect_a_box_change_no_D_in_it(M):
+    """affects() (the switch's shortcut past far robots) against on_lattice's D at every point of the box, the
+    static D at its cap b - eps: where it says no, no point's D is lowered; it says yes for cubes near."""
+    rng = np.random.default_rng(5)
+    mm = MovingMargin(M, 1.5, 1e-3, 0.2, 0.6)
+    lo, hi, dq, t = np.array([3, 3, 3]), np.array([12, 9, 14]), 0.2, 0.4
+    below = np.full(tuple(hi - lo + 1), 1.5 - 1e-3)
+    said = []
+    for _ in range(200):
+        cube = MovingCubes(rng.uniform(-6, 10, (1, 3)), rng.uniform(0.2, 1.0, 1), rng.uniform(-1, 1, (1, 3)))
+        said.append(mm.affects(cube, lo * dq, hi * dq, t))
+        if not said[-1]:
+            assert np.array_equal(mm.on_lattice(cube, lo, hi, dq, t, below), below)
+    assert 20 < sum(said) < 180, sum(said)
+    assert not mm.affects(None, lo * dq, hi * dq, t)
+
+
+def test_a_filter_beside_a_far_robot_steps_as_if_alone():
+    """The switch's shortcut end to end: a robot 30 m away (a moving cube) leaves every output as without it."""
+    config = load_config('config/uav3d_sim.yaml')
+    alone, beside = make_filter(config, CubeWorld([[3.0, 3.0, 3.0]], [1.0])), \
+        make_filter(config, CubeWorld([[3.0, 3.0, 3.0]], [1.0]))
+    beside.set_moving(MovingCubes([[40.0, 3.0, 3.0]], [0.4], [[-0.5, 0.0, 0.0]]))
+    model, x, visited = alone.model, alone.model.equilibrium([0.0, 0.0, 0.0]), set()
+    for i in range(100):
+        t, u_nom = 0.01 * i, model.u_eq + np.array([0.1, 0.05, 0.5])
+        a, b = alone.step(t, x, u_nom), beside.step(t, x, u_nom)
+        assert a.status == b.status and np.array_equal(a.u, b.u) and np.array_equal(alone.active, beside.active)
+        visited.add(tuple(alone.active))
+        for _ in range(10):
+            x = rk4_step(model, x, a.u, 0.001)
+    assert len(visited) > 3, visited                     # the switch did search, step after step
 
 
 def test_the_saturation_is_continuous_below_the_cap_and_the_margin_and_its_slope_is_its_derivative():

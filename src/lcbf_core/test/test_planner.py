@@ -278,6 +278,26 @@ def test_no_progress_replans_around_the_place_then_reports_stuck():
         assert cmd.status == 'following' and (not cmd.replanned or t == 0.0)
 
 
+def test_a_stuck_planner_tries_afresh_after_stuck_retry():
+    """stuck_retry 3 s: held in place until stuck (the other robots in its way, say), then 3 s later it forgets its
+    stalls and plans again, following a route; with 0 it holds for good."""
+    uav = models.get('uav10')
+    world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [20, 20, 20]))
+    x = uav.equilibrium([2, 10, 10])
+    for retry in (3.0, 0.0):
+        planner = NominalPlanner(uav, world, stall_time=2.0, max_stalls=2, stuck_retry=retry)
+        planner.set_goal([18, 10, 10])
+        statuses = [(round(t, 1), planner.command(x, t)) for t in np.arange(0.0, 15.0, 0.1)]
+        stuck = min(t for t, cmd in statuses if cmd.status == 'stuck')
+        after = [(t, cmd) for t, cmd in statuses if t > stuck]
+        if retry:
+            again = min(t for t, cmd in after if cmd.status != 'stuck')
+            assert again == pytest.approx(stuck + retry, abs=0.11)
+            assert dict(after)[again].replanned and dict(after)[again].status == 'following'
+        else:
+            assert all(cmd.status == 'stuck' for _, cmd in after)
+
+
 def swept_on_the_way(planner, cubes, start=0.0):
     """Whether `cubes` are, at the robot's earliest to latest arrival, on the planner's route from arc length start."""
     s = np.arange(start, planner.path.length, 0.05)

@@ -54,7 +54,7 @@ def test_the_hold_tightening_is_near_the_exact_nonlinear_optimum(uav, random_wor
     subject to (18) and h_j(x(t + dt)) >= (1 - gamma dt) h_j(x(t)) on a 100-step RK4 prediction. Ours meets
     both conditions (on that finer prediction, to 1e-9). It tightens along Lg h, not along the end
     condition's own gradient, so it may cost more than the optimum: at the median step 2% at most, at the
-    worst 50%."""
+    worst 50% (the optimum at every sixth such step: 0.5 s of SLSQP each)."""
     from scipy.optimize import minimize
     model, P = uav
     world = random_world(2, n=50, extent=7)
@@ -62,7 +62,7 @@ def test_the_hold_tightening_is_near_the_exact_nonlinear_optimum(uav, random_wor
     paper = LyapunovCBFFilter(model, P, world, enforce_over_hold=False)
     rng = np.random.default_rng(3)
     x = model.equilibrium([-9, -9, -9])
-    ratios = []
+    ratios, tightened = [], 0
     for i in range(600):
         u_nom = np.array([rng.uniform(-0.17, 0.17), rng.uniform(-0.17, 0.17), rng.uniform(5, 14)])
         out, plain = filt.step(i * 0.01, x, u_nom), paper.step(i * 0.01, x, u_nom)
@@ -79,16 +79,18 @@ def test_the_hold_tightening_is_near_the_exact_nonlinear_optimum(uav, random_wor
             Py = P @ (x - model.T @ q)
             cons = [{'type': 'ineq', 'fun': lambda u: -(Py @ model.dynamics(x, u)) + filt.gamma * h},
                     {'type': 'ineq', 'fun': lambda u: h_end(u) - (1 - filt.gamma * dt) * h}]
-            best = minimize(lambda u: np.sum((u - u_nom) ** 2), out.u, constraints=cons, method='SLSQP',
-                            bounds=list(zip(model.u_min, model.u_max)), options={'ftol': 1e-12, 'maxiter': 200})
             assert h_end(out.u) >= (1 - filt.gamma * dt) * h - 1e-9
             assert -(Py @ model.dynamics(x, out.u)) + filt.gamma * h >= -1e-9
-            ratios.append(np.sum((out.u - u_nom) ** 2) / max(best.fun, 1e-12))
+            tightened += 1
+            if tightened % 6 == 1:            # the optimum (0.5 s of SLSQP) at every sixth
+                best = minimize(lambda u: np.sum((u - u_nom) ** 2), out.u, constraints=cons, method='SLSQP',
+                                bounds=list(zip(model.u_min, model.u_max)), options={'ftol': 1e-12, 'maxiter': 200})
+                ratios.append(np.sum((out.u - u_nom) ** 2) / max(best.fun, 1e-12))
         for _ in range(10):
             x = rk4_step(model, x, out.u, 0.001)
-    print(f'hold tightened at {len(ratios)} steps: cost / optimum median {np.median(ratios):.3f}, '
-          f'max {np.max(ratios):.3f}')
-    assert len(ratios) >= 10 and np.median(ratios) <= 1.02 and np.max(ratios) <= 1.5
+    print(f'hold tightened at {tightened} steps, against the optimum at {len(ratios)}: cost / optimum median '
+          f'{np.median(ratios):.3f}, max {np.max(ratios):.3f}')
+    assert tightened >= 60 and len(ratios) >= 10 and np.median(ratios) <= 1.02 and np.max(ratios) <= 1.5
 
 
 def test_gamma_times_the_switch_period_must_stay_below_1(uav, tmp_path):

@@ -34,6 +34,19 @@ def test_a_fresh_body_moves_on_and_a_stale_one_stays_and_grows():
     assert bodies.cubes(12.0, own='/me') is None
 
 
+def test_the_bodies_grow_by_the_robot_s_own_uncertainty():
+    """grow (body_sigmas std. devs. of the robot's own position): every other body is that much larger on every side,
+    fresh or stale; the same object comes back while grow is the same, a new one when it changes."""
+    bodies = Bodies(stale_after=0.5)
+    bodies.update('/a', [1.0, 2.0, 3.0], [1.0, 0.0, 0.0], 0.4, stamp=10.0)
+    bodies.update('/b', [5.0, 2.0, 3.0], [0.0, 0.0, 0.0], 0.6, stamp=10.0)
+    plain, grown = bodies.cubes(10.2, own='/me'), bodies.cubes(10.2, own='/me', grow=0.15)
+    np.testing.assert_allclose(grown.sizes, [0.7, 0.9])
+    np.testing.assert_allclose(grown.centers, plain.centers)
+    assert bodies.cubes(10.2, own='/me', grow=0.15) is grown and bodies.cubes(10.2, own='/me') is not grown
+    np.testing.assert_allclose(bodies.cubes(12.0, own='/me', grow=0.15).sizes, [0.4 + 2 * (2.0 + 0.15), 0.9])
+
+
 def test_a_robot_does_not_see_itself_and_its_planner_yields_by_name():
     bodies = Bodies()
     for name, speed in (('/a', 1.0), ('/b', 1.0), ('/c', 1.0), ('/d', 0.5 * STILL_SPEED)):

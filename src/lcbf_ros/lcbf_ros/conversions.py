@@ -92,6 +92,13 @@ def odom_to_state(model, msg):
     return model.state(RigidBody(p, v, roll, pitch, w))
 
 
+def position_sigma(msg):
+    """The largest standard deviation (m) of an Odometry's position, from its pose covariance (x, y, z on the
+    diagonal); 0 where it is unknown (negative, as REP 103 lets one say) or not finite."""
+    var = max((c for c in (msg.pose.covariance[i] for i in (0, 7, 14)) if math.isfinite(c)), default=0.0)
+    return math.sqrt(var) if var > 0 else 0.0
+
+
 def yaw_of(msg):
     """The yaw (rad, ENU) of an Odometry message's orientation (0 for one with no direction)."""
     q = unit_quaternion(msg.pose.pose.orientation)

@@ -134,8 +134,10 @@ class PlannerNode(Node):
             self.diag.report(diagnostics.ERROR, f"no route to the goal at any clearance from "
                              f"{self.params['plan_clearance']} m down to 0 m: hover")
         elif cmd.status == 'stuck':
+            retry = self.params['stuck_retry']
             self.diag.report(diagnostics.ERROR, f"stuck: no progress along the route after "
-                             f"{self.params['max_stalls']} replans: holding position")
+                             f"{self.params['max_stalls']} replans: holding position"
+                             + (f", a fresh try {retry} s after" if retry else ' until a new goal'))
         elif clearance is not None and clearance < self.params['plan_clearance']:
             self.diag.report(diagnostics.WARN, f"{cmd.status}; route at clearance {clearance} m (none at "
                              f"plan_clearance {self.params['plan_clearance']} m)")

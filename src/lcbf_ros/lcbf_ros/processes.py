@@ -12,6 +12,8 @@ import subprocess
 import sys
 import time
 
+from .spin import STOP_DEADLINE, TEARDOWN_DEADLINE
+
 SUITE = (('lcbf_ros', 'map_server'), ('lcbf_ros', 'sim_plant'), ('lcbf_ros', 'safety_filter'),
          ('lcbf_ros', 'planner'))
 
@@ -160,9 +162,11 @@ def left_behind(before, shm='/dev/shm'):
     return sorted(name for name in shm_files(shm) - before if not owned(name))
 
 
-def stop_nodes(procs, timeout=5.0):
+def stop_nodes(procs, timeout=STOP_DEADLINE + TEARDOWN_DEADLINE + 2.0):
     """SIGINT each process group, then SIGKILL what is left; returns the exit codes.  If any process ended
-    by a signal (killed here or before), the shared memory it left behind is removed."""
+    by a signal (killed here or before), the shared memory it left behind is removed.  The default timeout
+    outlasts a node's own deadlines (spin.py), so a node stuck past them exits 1 with its stacks printed
+    rather than being killed here in silence."""
     for p in procs.values():
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGINT)

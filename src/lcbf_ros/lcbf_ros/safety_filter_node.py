@@ -43,6 +43,7 @@ from .conversions import (
     body_signed_off,
     body_to_markers,
     odom_to_state,
+    position_sigma,
     subscribe_bodies,
     subscribe_moving,
     to_enu,
@@ -75,6 +76,7 @@ class SafetyFilterNode(Node):
         getattr(self.get_logger(), level)(message)
         self.filter = None
         self.x = self.x_time = self.x_stamp = None
+        self.uncertainty = 0.0          # m: body_sigmas std. devs. of the odom's position
         self.yaw = 0.0
         self.nominal = self.u_nom_time = None
         self.last_odom_publish = -np.inf        # when an odom last sent a command (the timer's fills aside)
@@ -141,6 +143,9 @@ class SafetyFilterNode(Node):
         if self.model.velocity_commands:          # only a Twist in base_link needs it
             self.yaw = yaw_of(msg)
         self.x_time, self.x_stamp = self.now(), msg.header.stamp
+        # How far the robot may be from its odom, up to the next centimetre (the others' cubes are rebuilt when it
+        # changes, not at every odom).
+        self.uncertainty = math.ceil(100 * self.params['body_sigmas'] * position_sigma(msg)) / 100
         # While odom flows the timer does not wake the node (a tick costs ~0.2 ms): it ticks FILL_AFTER periods
         # after the last odom, then every period (on_timer).
         self.timer.timer_period_ns = self.fill_after_ns
@@ -198,7 +203,7 @@ class SafetyFilterNode(Node):
         if stale:
             self.throttle.warning(f"robots {', '.join(stale)} not heard from for over body_stale "
                                   f"({self.params['body_stale']} s): kept where last seen, growing by their last speed")
-        self.filter.set_moving(joined(self.moving, self.bodies.cubes(now, self.body_name)))
+        self.filter.set_moving(joined(self.moving, self.bodies.cubes(now, self.body_name, grow=self.uncertainty)))
         t0 = time.perf_counter()
         out = self.filter.step(now, self.x, u_nom, stamp=self.measured_at(now))
         solve_ms = 1e3 * (time.perf_counter() - t0)
@@ -246,7 +251,7 @@ class SafetyFilterNode(Node):
             return
         pos = list(self.model.position_index)
         self.body_pub.publish(body_to_markers(self.model.k, self.body_name, self.x[pos], self.model.f(self.x)[pos],
-                                              body_size(self.params), self.x_stamp))
+                                              body_size(self.params) + 2 * self.uncertainty, self.x_stamp))
 
     def on_shutdown(self):
         self.maps.stop()

@@ -75,8 +75,10 @@ def _watch(rig, procs, model, names, goals, tolerance, out_dir, timeout, domain_
         recorder = McapRecorder(node, os.path.join(out_dir, 'recording.mcap'))
         goal_pubs, goal_msgs = {}, {}
         for name, goal in zip(names, goals):
+            # At its stamp (the nodes' clock: Unix time, the emulators' tracks' too), not on arrival: this process
+            # may fall behind on a loaded machine.
             node.create_subscription(Odometry, f'{name}/odom', lambda m, name=name: odom[name].append((
-                time.monotonic(), odom_to_state(model, m)[pos])), STREAM)
+                m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, odom_to_state(model, m)[pos])), STREAM)
             node.create_subscription(Bool, f'{name}/sim/collision', lambda m, name=name: collided.__setitem__(
                 name, collided[name] or m.data), LATCHED)
             node.create_subscription(Path, f'{name}/planner/path', lambda m, name=name: routed.add(name), LATCHED)
@@ -112,6 +114,18 @@ def _watch(rig, procs, model, names, goals, tolerance, out_dir, timeout, domain_
         rclpy.try_shutdown(context=ctx)
 
 
+def odom_error(odom, truth):
+    """The largest horizontal distance (m) between the odom track and the true one (each (t, positions)), odom
+    interpolated at the true track's times within its own span; None if they do not overlap.  Horizontal: a
+    Tello's height is measured, its east and north reckoned (and its take-off is a jump the 10 Hz odom lags)."""
+    (t_odom, p_odom), (t, p) = odom, truth
+    within = (t >= t_odom[0]) & (t <= t_odom[-1]) if len(t_odom) else np.zeros(len(t), bool)
+    if not within.any():
+        return None
+    believed = np.column_stack([np.interp(t[within], t_odom, p_odom[:, d]) for d in range(2)])
+    return round(float(np.linalg.norm(believed - p[within, :2], axis=1).max()), 4)
+
+
 def _summary(rig, names, tracks, arrived, collided, world, radius, starts, goals, model, out_dir):
     from lcbf_core.plots import plot_trajectories
     from lcbf_core.swarm import separation
@@ -125,6 +139,8 @@ def _summary(rig, names, tracks, arrived, collided, world, radius, starts, goals
                        'collided': bool(collided[name] or clearance <= 0),
                        'time_to_goal_s': None if arrived[name] is None else round(arrived[name], 3),
                        'min_clearance_m': round(clearance, 4) if np.isfinite(clearance) else None})
+        if truth is not tracks:                 # what the robot believed against where it was
+            robots[-1]['odom_error_xy_m'] = odom_error(tracks[name], (t, p))
     for a in names:
         for b in names:
             if a < b and separation({a: truth[a], b: truth[b]}, radius, rig.track_gap) <= 0:

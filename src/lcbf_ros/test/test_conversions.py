@@ -17,6 +17,7 @@ from lcbf_ros.conversions import (
     markers_to_world,
     moving_to_markers,
     odom_to_state,
+    position_sigma,
     quaternion_from_rpy,
     rotation,
     rpy_from_quaternion,
@@ -141,3 +142,18 @@ def test_a_body_round_trips_signs_off_and_a_malformed_one_is_refused(k):
     bad.markers[0].pose.position.x = math.nan
     with pytest.raises(ValueError, match='finite'):
         Bodies().update(*markers_to_bodies(k, bad)[0][0])
+
+
+def test_the_position_sigma_is_the_largest_of_the_odom_s_position_variances():
+    """body_sigmas' input: the largest position std. dev. of the pose covariance; unknown (negative) or NaN
+    entries count as 0, as does a covariance left at zero (sim_plant's)."""
+    from nav_msgs.msg import Odometry
+    msg = Odometry()
+    assert position_sigma(msg) == 0.0
+    cov = [0.0] * 36
+    cov[0], cov[7], cov[14], cov[21] = 0.01, 0.04, 1e-4, 1e6          # x, y, z, and roll (not a position)
+    msg.pose.covariance = cov
+    assert position_sigma(msg) == pytest.approx(0.2)
+    cov[7], cov[0] = math.nan, -1.0
+    msg.pose.covariance = cov
+    assert position_sigma(msg) == pytest.approx(0.01)

@@ -41,10 +41,10 @@ from lcbf_ros.node_params import declare
 from lcbf_ros.qos import NEWEST, STREAM
 from lcbf_ros.spin import spin_node
 
+from .dead_reckoning import DeadReckoning
 from .link import TelloLink
-from .sticks import rc_from_command
+from .sticks import command_from_rc, rc_from_command
 
-VELOCITY_SIGMA = 0.05       # m/s: error of one velocity sample, integrated into the position
 POLL_PERIOD = 0.02          # s: how often the bridge looks for a new state packet
 AGE_LOGGED_CHANGE = 0.02    # s: the telemetry age is logged again when its estimate moves by more
 
@@ -72,8 +72,8 @@ class TelloBridge(Node):
         self.hovering = False
         self.last_state_time = None
         self.started = time.monotonic()
-        self.position = np.array(p['origin'], float)
-        self.position_var = 0.0
+        self.reckoning = DeadReckoning(p['origin'][:2], gains['gain_xy'], gains['tau_xy'])
+        self.sticks = np.zeros(2)        # the ENU stick fractions east and north flown (a landed Tello flies none)
         self.external = None
         self.telemetry = None
         self.pending_connect = None
@@ -146,10 +146,13 @@ class TelloBridge(Node):
 
     def on_rc_timer(self):
         if not self.flying or self.landing:
+            self.sticks = np.zeros(2)
             return
         fresh = self.u is not None and time.monotonic() - self.u_time <= self.params['cmd_timeout']
         yaw = self.telemetry.yaw_deg if self.telemetry is not None else 0.0
-        self.link.rc(*(rc_from_command(self.u, yaw) if fresh else (0, 0, 0, 0)))
+        rc = rc_from_command(self.u, yaw) if fresh else (0, 0, 0, 0)
+        self.link.rc(*rc)
+        self.sticks = command_from_rc(*rc[:3], yaw)[:2]
         if not fresh and not self.hovering:
             self.get_logger().warning('no fresh /cmd/safe: rc 0 0 0 0 (hover)')
         self.hovering = not fresh
@@ -218,17 +221,16 @@ class TelloBridge(Node):
     def publish_state(self, t, dt):
         origin = np.array(self.params['origin'], float)
         source = self.params['pose_source']
+        velocity = t.velocity_enu.copy()
         if source == 'external' and self.external is not None:
             position, var_xy, var_z = self.external.copy(), 1e-4, 1e-4
         elif source == 'mission_pad' and t.pad_position_m is not None:
             position, var_xy, var_z = origin + t.pad_position_m, 1e-3, 1e-3
         else:                # integrate the velocity (its error grows), height from the Tello's own h
-            self.position_var += (VELOCITY_SIGMA * dt) ** 2
-            xy = self.position[:2] + t.velocity_enu[:2] * dt
-            position, var_xy, var_z = np.array([xy[0], xy[1], origin[2] + t.height_m]), self.position_var, 1e-4
-        self.position = position
-        x = np.array([position[0], t.velocity_enu[0], position[1], t.velocity_enu[1], position[2],
-                      t.velocity_enu[2]])
+            xy, velocity[:2] = self.reckoning.update(t.velocity_enu, t.yaw_deg, self.sticks, dt)
+            position, var_xy, var_z = np.array([xy[0], xy[1], origin[2] + t.height_m]), self.reckoning.variance, 1e-4
+        self.reckoning.position = position[:2].copy()       # a pose source that drops out: integrated from here
+        x = np.array([position[0], velocity[0], position[1], velocity[1], position[2], velocity[2]])
         msg = state_to_odom(self.model, x, (self.get_clock().now() - Duration(seconds=self.telemetry_age())).to_msg())
         cov = np.zeros(36)
         cov[0] = cov[7] = var_xy

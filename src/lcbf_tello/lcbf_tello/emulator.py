@@ -36,6 +36,7 @@ class Emulator:
         self.ground_z = float(start[2])
         self.u = np.zeros(3)
         self.flying = False
+        self.unstepped = 0.0             # s of flight not yet integrated (less than a step)
         self.battery = float(battery)
         self.drain = drain_per_min / 60.0
         self.motor_time = 0.0
@@ -109,8 +110,13 @@ class Emulator:
     def step(self, dt):
         with self.lock:
             if not self.flying:
+                self.unstepped = 0.0
                 return
-            for _ in range(int(round(dt / 0.001))):
+            # Whole 1 ms steps, the rest carried over: a loop woken every 0.4 ms (a datagram) must not lose it.
+            self.unstepped += dt
+            steps = int(self.unstepped / 0.001)
+            self.unstepped -= steps * 0.001
+            for _ in range(steps):
                 self.x = rk4_step(self.model, self.x, self.u, 0.001)
             self.x[4] = max(self.x[4], self.ground_z)
             self.battery = max(0.0, self.battery - self.drain * dt)

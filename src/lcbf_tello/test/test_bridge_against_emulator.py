@@ -164,6 +164,24 @@ def test_external_pose_source(rig_factory):
     assert (p.x, p.y, p.z) == (1.25, 2.5, 0.75)
 
 
+def test_a_creep_below_the_velocity_report_s_unit_is_in_odom(tmp_path, rig_factory):
+    """pose_source velocity: 4% of stick east, 3% south for 6 s is 0.04 and 0.03 m/s, which the Tello reports as
+    0 dm/s; the bridge reckons it from its sticks (dead_reckoning.py), and /odom moves with the emulator's truth
+    (the report integrated stayed put: a drone holding its goal crept out of the room so)."""
+    track = tmp_path / 'track.txt'
+    rig = rig_factory('--start', '0.5', '0.5', '0.0', '--track', str(track),
+                      bridge_args=('-p', 'origin:=[0.5, 0.5, 0.0]'))
+    assert rig.wait_for_state() and rig.call('takeoff').success
+    rig.spin(6.0, command=np.array([0.04, -0.03, 0.0]))
+    rig.spin(1.0)                                             # hover: the last packets in
+    truth = np.loadtxt(track, ndmin=2)[-1, 1:3]
+    p = rig.odom[-1].pose.pose.position
+    print(f'creep: truth moved {np.linalg.norm(truth - 0.5):.3f} m, odom off it by '
+          f'{np.linalg.norm([p.x - truth[0], p.y - truth[1]]):.3f} m')
+    assert np.linalg.norm(truth - 0.5) > 0.2
+    assert np.linalg.norm([p.x - truth[0], p.y - truth[1]]) < 0.05
+
+
 def test_mission_pad_pose_source(rig_factory):
     rig = rig_factory('--pad', '4', '--start', '1.0', '2.0', '0.0',
                       bridge_args=('-p', 'pose_source:=mission_pad', '-p', 'origin:=[1.0, 2.0, 0.0]'))

@@ -102,14 +102,18 @@ def test_one_bridge_flies_three_drones_and_a_lost_link_is_that_drones_alone(tmp_
 def test_three_tellos_swap_places_in_the_room(tmp_path, node_env):
     """`ros2 run lcbf_tello demo_swarm`, from outside the workspace: one bridge, three emulators, a filter and a
     planner per drone, in the 4 m room (its walls); every drone arrives, none touches a wall or another (on the
-    emulators' truth)."""
+    emulators' truth), and each one's odom (reckoned from its velocity reports and sticks) stays within 0.5 m of
+    its truth horizontally (0.04-0.32 m in five runs beside a CPU hog, the worst where the starved bridge's odom
+    had gaps of 0.9 s; integrated as reported, a drone crept 3 m out of the room unseen)."""
     code = subprocess.run([executable('lcbf_tello', 'demo_swarm', node_env)], env=node_env, cwd=tmp_path,
                           timeout=300).returncode
     summary = json.loads((tmp_path / 'out' / 'demo-tello-swarm' / 'summary.json').read_text())
     print(f"three tellos: times {[r['time_to_goal_s'] for r in summary['robots']]} s, min separation "
-          f"{summary['min_separation_m']} m, min clearance {summary['min_clearance_m']} m")
+          f"{summary['min_separation_m']} m, min clearance {summary['min_clearance_m']} m, odom off the truth by "
+          f"{[r['odom_error_xy_m'] for r in summary['robots']]} m")
     assert code == 0 and summary['clearance_from'] == 'emulator true positions'
     assert [r['reached_goal'] for r in summary['robots']] == [True] * 3
     assert summary['robot_collisions'] == 0 and 0 < summary['min_separation_m'] < 2.0    # they met, apart
     assert summary['min_clearance_m'] > 0 and not summary['collided']
+    assert all(r['odom_error_xy_m'] < 0.5 for r in summary['robots']), summary['robots']
     assert all(c == 0 for c in summary['node_exit_codes'].values())

@@ -14,8 +14,9 @@ the speed, is what the CLF's level set allows, and the law brakes by itself at t
 Both: within `goal_tolerance` the goal counts as reached; with no route at plan_clearance the
 clearance is halved down to zero beyond the robot radius before "no route"; and with no progress
 along the route for stall_time s the planner replans around the place, and after max_stalls
-replans reports "stuck" (hover) instead of trying forever.  Moving cubes (set_moving): routes go
-around where they will be when the robot gets there, and a waiting robot holds out of their way.
+replans reports "stuck" (hover) instead of trying forever, until stuck_retry s later it tries afresh.
+Moving cubes (set_moving): routes go around where they will be when the robot gets there, and a
+waiting robot holds out of their way.
 
 The package, a module per idea: grid (the occupancy grid), search (A*), route (line of sight, the shortcut,
 the route polyline), sweeps (where moving cubes go and the way out of it), progress (the progress monitor),

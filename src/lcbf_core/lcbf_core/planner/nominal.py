@@ -30,7 +30,7 @@ class NominalPlanner:
     approach_radius (m): within it, the LQR hold at the goal (status 'approach', and 'at_goal' within
     goal_tolerance); seed: the generator of the random delta in (25); nominal: 'path_following' or
     'bang_bang'; carrot_level: the CLF value at the carrot; stall_time (s, 0: off), stall_distance (m),
-    max_stalls: the progress monitor.
+    max_stalls, stuck_retry (s, 0: never): the progress monitor.
     """
 
     RETRY_CALLS = 100      # after a failed search, calls before the next one (1 s at 100 Hz)
@@ -46,7 +46,7 @@ class NominalPlanner:
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
                  goal_tolerance=0.5, approach_radius=2.0, seed=0, nominal='path_following', carrot_level=5.0,
-                 stall_time=5.0, stall_distance=0.5, max_stalls=3):
+                 stall_time=5.0, stall_distance=0.5, max_stalls=3, stuck_retry=0.0):
         if nominal not in ('path_following', 'bang_bang'):
             raise ValueError(f"nominal must be 'path_following' or 'bang_bang', got {nominal!r}")
         self.model, self.nominal = model, nominal
@@ -55,7 +55,7 @@ class NominalPlanner:
         self.replan_distance, self.goal_tolerance = float(replan_distance), float(goal_tolerance)
         self.approach_radius = float(approach_radius)
         self.carrot_level = float(carrot_level)
-        self.progress = ProgressMonitor(stall_time, stall_distance, max_stalls)
+        self.progress = ProgressMonitor(stall_time, stall_distance, max_stalls, stuck_retry)
         self.rng = np.random.default_rng(seed)
         self.P = clf.lqr(model)                             # the hold and the carrot law: LQR with Q = I, R = I
         self.K = clf.lqr_gain(model, self.P)
@@ -112,7 +112,7 @@ class NominalPlanner:
 
     @property
     def stuck(self):
-        """No progress along any route after max_stalls replans: it holds until a new goal or map."""
+        """No progress along any route after max_stalls replans: it holds until a new goal or map, or stuck_retry."""
         return self.progress.stuck
 
     def _forget_route(self):
@@ -209,6 +209,8 @@ class NominalPlanner:
         if to_goal <= max(self.goal_tolerance, self.approach_radius):
             status = 'at_goal' if to_goal <= self.goal_tolerance else 'approach'
             return NominalCommand(self.hold(x, self._hold_point(self.goal, p)), status, False)
+        if self.progress.retry(t):
+            self.route = None            # a fresh search: what blocked the robot (another robot) may have moved
         if self.progress.stuck:
             return NominalCommand(self.hold(x, self._hold_point(p, p)), 'stuck', False)
         if self._threatened(x, p):
@@ -230,7 +232,7 @@ class NominalPlanner:
             replanned = True
             if not self.plan(p):
                 if self.progress.avoid:          # the only routes pass where it stalled
-                    self.progress.stuck = True
+                    self.progress.give_up(t)
                     return NominalCommand(self.hold(x, p), 'stuck', True)
                 self._retry_in = self.RETRY_CALLS
                 return NominalCommand(self.model.u_eq.copy(), 'no_route', True)
