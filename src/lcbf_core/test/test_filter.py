@@ -78,10 +78,11 @@ def test_infeasible_qp_falls_back_to_clipped_lqr(uav):
     K = clf.lqr_gain(model, P)
     rng = np.random.default_rng(0)
     seen = limited = 0
+    filt = LyapunovCBFFilter(model, P, world)
     for _ in range(3000):
         x = model.equilibrium([rng.uniform(-1, 1.5), rng.uniform(-1, 1), rng.uniform(-1, 1)])
         x += rng.normal(size=10) * np.array([0, 1.5, 0.2, 2, 0, 0.3, 0.05, 0.5, 0, 0.3])
-        filt = LyapunovCBFFilter(model, P, world)
+        filt.reset()                               # each state a first step (its D cache kept: exact either way)
         out = filt.step(0.0, x, model.u_eq)
         if out.status == 'fallback_infeasible':
             seen += 1

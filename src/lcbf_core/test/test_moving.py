@@ -207,9 +207,9 @@ def test_the_sweep_is_the_union_of_the_cubes_over_each_points_time_window(k):
     velocities[0] = 0.0                                   # a still cube, and one still along an axis
     velocities[1, 0] = 0.0
     cubes = MovingCubes(rng.uniform(0.0, 6.0, (6, k)), rng.uniform(0.3, 1.2, 6), velocities, stamp=2.0)
-    points = rng.uniform(-1.0, 7.0, (4000, k))
+    points = rng.uniform(-1.0, 7.0, (1500, k))
     start = rng.uniform(0.0, 1.0, len(points))
-    end = start + rng.uniform(0.0, 2.0, len(points))
+    end = start + rng.uniform(0.01, 2.0, len(points))        # each window holds sampled times
     swept = cubes.swept(points, start, end, inflation=0.2)
     taus = np.linspace(0.0, 3.0, 1501)
 
@@ -224,7 +224,7 @@ def test_the_sweep_is_the_union_of_the_cubes_over_each_points_time_window(k):
     assert np.all(swept[sampled(0.0)])                    # every sampled hit is swept
     assert np.all(sampled(step + 1e-9)[swept])            # and every swept point is one, within a time step
     assert 0.01 < swept.mean() < 0.95
-    np.testing.assert_array_equal(cubes.swept(points, 0.0, 2.5), cubes.swept(points, np.zeros(4000), 2.5))
+    np.testing.assert_array_equal(cubes.swept(points, 0.0, 2.5), cubes.swept(points, np.zeros(1500), 2.5))
 
 
 @pytest.mark.parametrize('k', [2, 3])

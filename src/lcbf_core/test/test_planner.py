@@ -238,25 +238,27 @@ def test_any_angle_route_is_near_the_straight_line_and_stays_free():
     assert world.distance(points).min() >= planner.robot_radius + planner.clearance_used - 0.5 * np.sqrt(3) * 0.5
 
 
-def passage_world(k, width):
-    """A wall of 0.5 m cubes across x = 10 of a 20 m map with one square window `width` (a multiple of
+def passage_world(k, width, extent):
+    """A wall of 0.5 m cubes across the middle of an `extent` m map with one square window `width` (a multiple of
     0.5 m) wide at its middle."""
-    centers = [[10.0, *c] for c in itertools.product(*[np.arange(0.25, 20, 0.5)] * (k - 1))
-               if not all(abs(v - 10.0) < width / 2 for v in c)]
-    return CubeWorld(centers, [0.5] * len(centers), bounds=([0.0] * k, [20.0] * k))
+    mid = extent / 2
+    centers = [[mid, *c] for c in itertools.product(*[np.arange(0.25, extent, 0.5)] * (k - 1))
+               if not all(abs(v - mid) < width / 2 for v in c)]
+    return CubeWorld(centers, [0.5] * len(centers), bounds=([0.0] * k, [extent] * k))
 
 
-@pytest.mark.parametrize('k', [2, 3])
-def test_a_narrow_passage_is_planned_at_a_smaller_clearance_and_says_so(k):
+@pytest.mark.parametrize('k, extent', [(2, 20.0), (3, 10.0)])      # a 20 m cube's failed searches took 60 s
+def test_a_narrow_passage_is_planned_at_a_smaller_clearance_and_says_so(k, extent):
     model = models.get('uav10' if k == 3 else 'planar_two_rotor')
-    planner = NominalPlanner(model, passage_world(k, 1.0), grid_cell=0.25)
-    planner.set_goal([18.0] + [10.0] * (k - 1))
-    assert planner.plan(np.array([2.0] + [10.0] * (k - 1)))
+    start, goal = np.array([2.0] + [extent / 2] * (k - 1)), np.array([extent - 2.0] + [extent / 2] * (k - 1))
+    planner = NominalPlanner(model, passage_world(k, 1.0, extent), grid_cell=0.25)
+    planner.set_goal(goal)
+    assert planner.plan(start)
     assert planner.clearance_used < planner.plan_clearance
     assert planner.clearances()[0] == 0.5 and planner.clearances()[-1] == 0.0
-    walled = NominalPlanner(model, passage_world(k, 0.0), grid_cell=0.25)
-    walled.set_goal([18.0] + [10.0] * (k - 1))
-    assert not walled.plan(np.array([2.0] + [10.0] * (k - 1))) and walled.clearance_used is None
+    walled = NominalPlanner(model, passage_world(k, 0.0, extent), grid_cell=0.25)
+    walled.set_goal(goal)
+    assert not walled.plan(start) and walled.clearance_used is None
 
 
 def test_no_progress_replans_around_the_place_then_reports_stuck():

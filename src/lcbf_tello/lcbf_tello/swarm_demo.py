@@ -5,7 +5,8 @@ One tello_bridge flies every drone (its `drones` list), each drone a Tello emula
 (lcbf_tello.testhost: a network namespace and an address each, as Tellos in station mode behind one router;
 needs root and iproute2); per drone a safety_filter and a planner in its namespace.  The demo takes off every
 drone through its ~/takeoff once its state flows, sends the goals, and judges clearances and separations on
-the emulators' true positions.  Otherwise it is lcbf_ros's demo-swarm.
+the emulators' true positions, and each drone's odom against its own (odom_error_xy_m).  Otherwise it is
+lcbf_ros's demo-swarm.
 """
 import os
 import sys

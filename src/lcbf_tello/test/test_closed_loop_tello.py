@@ -1,6 +1,6 @@
 """Closed loop with no hardware: map_server, planner, safety_filter and tello_bridge flying the Tello
 emulator across the 4 x 4 x 4 m room of Table I(c) (the demo-tello run); then with the emulator behind a
-lossy link, as the Tello's Wi-Fi."""
+lossy link, as the Tello's Wi-Fi, that goes down for a second."""
 import json
 import os
 import re
@@ -30,44 +30,33 @@ def test_room_crossing_without_collision(tmp_path, node_env):
     assert summary['recorded_messages']['/tello/battery'] > 0
 
 
-def test_room_crossing_over_a_lossy_link_to_the_tello(tmp_path, node_env):
-    """10% loss and 30 +/- 10 ms each way between the bridge and the emulator (lcbf_ros.lossy_link): the flight
-    arrives with no collision, the rc stream reaches the drone at about 90% of its 20 Hz, the drone never
-    lands by itself (its 15 s watchdog), and the telemetry age the bridge stamps odom with is the link's
-    one-way delay (half the commands' round trip) and half its poll period."""
-    code = subprocess.run([executable('lcbf_tello', 'demo', node_env), '--link', '0.1', '0.03', '0.01'],
-                          env=node_env, cwd=tmp_path, timeout=300).returncode
-    out = tmp_path / 'out' / 'demo-tello'
-    summary = json.loads((out / 'summary.json').read_text())
-    lines = [line.split(' ', 1) for line in (out / 'emulator.log').read_text().splitlines() if ' rc ' in f' {line} ']
-    rc = np.array([float(t) for t, text in lines if text.startswith('rc ')])
-    gaps = np.diff(rc)
-    flying = gaps[gaps < 1.0]                      # the stream, not the pauses before take-off and after landing
-    print(f"tello over a lossy link: {summary['time_to_goal_s']} s, min clearance {summary['min_clearance_m']} m; "
-          f"rc at the drone {1 / flying.mean():.1f} Hz, largest gap {flying.max() * 1e3:.0f} ms")
-    assert code == 0 and summary['reached_goal'] and not summary['collided']
-    assert 14.0 <= 1 / flying.mean() <= 21.0 and flying.max() < 1.0       # 17 Hz, 344 ms under load
-    bridge_log = (out / 'tello_bridge.log').read_text()
-    assert 'landed by itself' not in bridge_log
-    age = telemetry_age_ms(bridge_log)
-    print(f'telemetry age {age} ms')
-    assert 25 <= age <= 80                          # 30 ms each way, +/- 10, and 10 ms of the poll
-
-
 def telemetry_age_ms(bridge_log):
     """The bridge's last logged estimate of the telemetry's age (ms)."""
     return int(re.findall(r'telemetry age (\d+) ms', bridge_log)[-1])
 
 
-def test_the_tello_link_down_for_a_second_hovers_the_drone_and_the_flight_resumes(tmp_path, node_env):
-    """The lossy link to the emulator carries nothing for 1 s, 3 s into the flight: the emulator's own rc timeout
-    (0.5 s, an assumption: the SDK documents none) hovers the drone, the bridge reports the lost link once, and
-    once the link is back the flight resumes and arrives with no collision."""
+def test_over_a_lossy_link_down_for_a_second_the_drone_hovers_and_the_flight_resumes(tmp_path, node_env):
+    """10% loss and 30 +/- 10 ms each way between the bridge and the emulator (lcbf_ros.lossy_link), and nothing
+    at all for 1 s, 3 s into the flight (one flight for both: each took half a minute).  Over the lossy link the
+    rc stream reaches the drone at about 90% of its 20 Hz, the drone never lands by itself (its 15 s watchdog),
+    and the telemetry age the bridge stamps odom with is the link's one-way delay (half the commands' round trip)
+    and half its poll period.  In the second without it the emulator's own rc timeout (0.5 s, an assumption: the
+    SDK documents none) hovers the drone, the bridge reports the lost link once, and once the link is back the
+    flight resumes and arrives with no collision."""
     code = subprocess.run([executable('lcbf_tello', 'demo', node_env), '--link', '0.1', '0.03', '0.01',
                            '--link-down', '3', '1'], env=node_env, cwd=tmp_path, timeout=300).returncode
     out = tmp_path / 'out' / 'demo-tello'
     summary = json.loads((out / 'summary.json').read_text())
     emulator_log, bridge_log = (out / 'emulator.log').read_text(), (out / 'tello_bridge.log').read_text()
+    lines = [line.split(' ', 1) for line in emulator_log.splitlines() if ' rc ' in f' {line} ']
+    gaps = np.diff([float(t) for t, text in lines if text.startswith('rc ')])
+    flying = gaps[gaps < 0.9]        # the stream; not the pauses before take-off, after landing and the lost second
+    print(f"rc at the drone {1 / flying.mean():.1f} Hz, largest gap {flying.max() * 1e3:.0f} ms")
+    assert 14.0 <= 1 / flying.mean() <= 21.0                                   # 17 Hz under load
+    assert 'landed by itself' not in bridge_log
+    age = telemetry_age_ms(bridge_log)
+    print(f'telemetry age {age} ms')
+    assert 25 <= age <= 80                          # 30 ms each way, +/- 10, and 10 ms of the poll
     track = np.loadtxt(out / 'emulator_track.txt', ndmin=2)
     hover = float(next(line.split()[0] for line in emulator_log.splitlines() if 'rc timeout: hover' in line))
     before = track[(track[:, 0] > hover - 0.5) & (track[:, 0] <= hover)]
