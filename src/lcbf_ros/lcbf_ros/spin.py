@@ -83,7 +83,9 @@ def spin_node(make_node, args=None, executor=None):
     finally:
         if stop.deadline is not None:
             stop.deadline.cancel()
-        shutdowns = [threading.Thread(target=node.on_shutdown) for node in nodes if hasattr(node, 'on_shutdown')]
+        # Daemons: after a second signal (KeyboardInterrupt here) the process must not wait for a stuck one.
+        shutdowns = [threading.Thread(target=node.on_shutdown, daemon=True) for node in nodes
+                     if hasattr(node, 'on_shutdown')]
         for thread in shutdowns:
             thread.start()
         for thread in shutdowns:

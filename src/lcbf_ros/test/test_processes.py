@@ -705,7 +705,10 @@ def test_a_100000_cube_map_does_not_hold_up_the_commands(small_config, launch, d
         print(f'100 000 cubes applied {applied - sent:.2f} s after sending; largest cmd/safe gap {gaps.max():.0f} ms '
               f'over {len(received)} commands')
         assert gaps.max() <= 500.0
-        assert states[-1] == STATUS_CODES['ok'] and all(p.poll() is None for p in procs.values())
+        # ok again within a second: a stale_state at the last message (the plant's odom late by 50 ms, the
+        # state_timeout, while it too parses the map) was seen in a fresh clone.
+        assert probe.spin_until(lambda: states[-1] == STATUS_CODES['ok'], 1.0), states[-20:]
+        assert all(p.poll() is None for p in procs.values())
     finally:
         if publisher is not None:
             publisher.send_signal(signal.SIGINT)
