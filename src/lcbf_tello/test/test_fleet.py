@@ -105,8 +105,10 @@ def test_three_tellos_swap_places_in_the_room(tmp_path, node_env):
     emulators' truth), and each one's odom (reckoned from its velocity reports and sticks) stays within 0.5 m of
     its truth horizontally (0.04-0.32 m in five runs beside a CPU hog, the worst where the starved bridge's odom
     had gaps of 0.9 s; integrated as reported, a drone crept 3 m out of the room unseen)."""
-    code = subprocess.run([executable('lcbf_tello', 'demo_swarm', node_env)], env=node_env, cwd=tmp_path,
-                          timeout=300).returncode
+    # 150 s, not the demo's 90: beside a CPU hog the swap took up to 49 s (a drone stuck behind the others until its
+    # stuck_retry; 70 s before the dead reckoning): room for a slower host.
+    code = subprocess.run([executable('lcbf_tello', 'demo_swarm', node_env), '--timeout', '150'], env=node_env,
+                          cwd=tmp_path, timeout=300).returncode
     summary = json.loads((tmp_path / 'out' / 'demo-tello-swarm' / 'summary.json').read_text())
     print(f"three tellos: times {[r['time_to_goal_s'] for r in summary['robots']]} s, min separation "
           f"{summary['min_separation_m']} m, min clearance {summary['min_clearance_m']} m, odom off the truth by "
