@@ -18,8 +18,10 @@ _domains = itertools.count(int(os.environ.get('LCBF_TEST_DOMAIN_BASE', '60')) + 
 
 @pytest.fixture
 def domain_id():
-    """A ROS_DOMAIN_ID of its own for each test, so tests do not see each other."""
-    return next(_domains) % 230
+    """A ROS_DOMAIN_ID of its own for each test, so tests do not see each other: 1-101, the ids whose DDS ports
+    lie below Linux's ephemeral range (32768-60999; ROS 2's advice).  Above it, a port some other socket was given
+    can be a participant's: a test at domain 140 once had its processes never discover each other."""
+    return 1 + next(_domains) % 101
 
 
 @pytest.fixture(scope='session')
