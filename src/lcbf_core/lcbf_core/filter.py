@@ -25,6 +25,7 @@ from .sim import rk4_step
 
 HOLD_ITERATIONS = 4          # re-solves of (18) with a tightened constraint per step; then infeasible
 PREFETCH = 1.0               # m around the state whose D(q) a map update computes off the control path
+KEEP = object()              # _search's answer when the active q stays
 
 OK = 'ok'
 HOLD_LIMITED = 'hold_limited'
@@ -124,6 +125,8 @@ class LyapunovCBFFilter:
         self._prepare_qp = make_solver(qp_solver, model.m)
         self.active = None          # lattice index (k,) of q_j
         self.last_switch = None
+        self._last_state = None     # (t, x) of the last step, for search_ahead()
+        self._ahead = None          # (t, lattice index) that search_ahead() found
         self.n_candidates = self.deferred = 0
 
     @property
@@ -158,22 +161,26 @@ class LyapunovCBFFilter:
         self.moving = moving
 
     def _active_D(self, t):
-        """(D(q_j, t), dD/dt) of the active CBF: the static cache's, then the moving cubes' (docs/moving.md).
+        """(D(q_j, t), dD/dt) of the active CBF (_D_of)."""
+        return self._D_of(self.active, t)
+
+    def _D_of(self, index, t):
+        """(D(q, t), dD/dt) at the lattice index (k,): the static cache's, then the moving cubes' (docs/moving.md).
         The answers of the last two switch periods are kept: a step asks for (q_j, t) in the switch and in (18),
         and its hold for (q_j, t + dt), which is the next step's t."""
-        D = self.cache.at(self.active)
+        D = self.cache.at(index)
         if self.moving is None:
             return D, 0.0
-        key = (tuple(self.active), round(t, 9), self.moving, D)
+        key = (tuple(index), round(t, 9), self.moving, D)
         if key not in self._recent_D:
-            D, rate = self.moving_margin(self.moving, self.active * self.dq, t, [D])
+            D, rate = self.moving_margin(self.moving, index * self.dq, t, [D])
             self._recent_D = {k: v for k, v in self._recent_D.items() if k[1] > key[1] - 2 * self.switch_period}
             self._recent_D[key] = float(D[0]), float(rate[0])
         return self._recent_D[key]
 
     def reset(self):
         """Forget the active CBF and the inputs sent (e.g. after the robot was moved); the next step switches."""
-        self.active, self.last_switch = None, None
+        self.active, self.last_switch, self._ahead, self._last_state = None, None, None, None
         self.estimator.reset()
 
     def active_h(self, x, t=0.0):
@@ -190,6 +197,7 @@ class LyapunovCBFFilter:
         x = np.asarray(x, dtype=float).reshape(self.model.n)
         u_nom = np.asarray(u_nom, dtype=float).reshape(self.model.m)
         stamp = t if stamp is None else stamp
+        self._last_state = None
         if not (np.isfinite(x).all() and np.isfinite(u_nom).all() and math.isfinite(t) and math.isfinite(stamp)):
             out = self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, False, math.nan)
         else:
@@ -201,12 +209,13 @@ class LyapunovCBFFilter:
         return out
 
     def _step(self, t, x, u_nom):
+        self._last_state = t, x
         switched = False
         if self.active is None or self.last_switch is None or t < self.last_switch \
                 or t - self.last_switch >= self.switch_period - 1e-9:
             switched = True
             self.last_switch = t
-            if not self._switch(x, t):
+            if not self._adopt_ahead(x, t) and not self._switch(x, t):
                 return self._fallback(x, t, FALLBACK_OUTSIDE, switched)
         q = self.active * self.dq
         D, D_rate = self._active_D(t)
@@ -282,8 +291,46 @@ class LyapunovCBFFilter:
                 break
         return None, HOLD_LIMITED
 
+    def search_ahead(self):
+        """The switch's search for the next step, run once this step's command is out (the node does so after
+        publishing it: the lattice search leaves the odom -> command path).  At the last step's state and time it
+        finds the argmax of h_q, as the switch would; the next step due to switch takes it (_adopt_ahead) instead
+        of searching, when both it and the active q_j are checked there.  Safety does not rest on it: that step
+        keeps whichever of the two has the larger h at its own state, and q_j's h_j is what (18) and the hold
+        kept non-negative; only how permissive the filter is lags by one step (docs/speed.md)."""
+        self._ahead = None
+        if self._last_state is None or self.active is None:
+            return
+        t, x = self._last_state
+        found = self._search(x, t)
+        if found is not None:
+            self._ahead = t, (self.active if found is KEEP else found)
+
+    def _adopt_ahead(self, x, t):
+        """Switch to search_ahead()'s point if its h at x is above the active's; False (the step then searches
+        itself) when there is none from the last two switch periods, or the active's h is negative at x."""
+        ahead, self._ahead = self._ahead, None
+        if ahead is None or self.active is None or not 0.0 <= t - ahead[0] <= 2 * self.switch_period:
+            return False
+        h_active = self._D_of(self.active, t)[0] - self.lattice.V_at(x, self.active * self.dq)
+        if not h_active >= 0.0:
+            return False
+        index = ahead[1]
+        if self._D_of(index, t)[0] - self.lattice.V_at(x, index * self.dq) > h_active:
+            self.active = index
+        return True
+
     def _switch(self, x, t):
-        """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0; False if none.
+        """j = argmax h_q(x) over the lattice points with V(x - Tq) < b and D(q) > 0 (_search); False if none."""
+        found = self._search(x, t)
+        if found is None:
+            return False
+        if found is not KEEP:
+            self.active = found
+        return True
+
+    def _search(self, x, t):
+        """The switch's lattice index, KEEP (the active q stays) or None (no point is a candidate).
 
         The active q stays when its h is still the larger: sampling at the switch period can
         carry V(x - Tq_j) just past b, and dropping q_j then would jump to a far lower h.
@@ -291,7 +338,7 @@ class LyapunovCBFFilter:
         box = self.lattice.box(x)
         if box is None:
             self.n_candidates = self.deferred = 0
-            return False
+            return None
         inside = box.values < self.b
         h_active = -np.inf
         if self.active is not None:
@@ -311,7 +358,7 @@ class LyapunovCBFFilter:
         self.n_candidates = int(np.count_nonzero(candidates))
         if self.n_candidates == 0:
             # No point is a candidate: keep the active only if it beats every point left uncomputed.
-            return not self.deferred and bool((inside & np.isnan(D)).any())
+            return KEEP if not self.deferred and bool((inside & np.isnan(D)).any()) else None
         h = np.where(candidates, D - box.values, -np.inf)
         if moving is not None:
             # Moving cubes only lower D: the points whose static h is not above the active one's cannot win.
@@ -319,11 +366,10 @@ class LyapunovCBFFilter:
             h = np.where(candidates & (D_moving > 0), D_moving - box.values, -np.inf)
         best = np.argmax(h)
         if h.flat[best] == -np.inf:                   # the moving cubes leave no candidate
-            return False
+            return None
         if h_active > -np.inf and h_active >= h.flat[best]:
-            return True
-        self.active = box.lo + np.array(np.unravel_index(best, h.shape))
-        return True
+            return KEEP
+        return box.lo + np.array(np.unravel_index(best, h.shape))
 
     def _fallback(self, x, t, status, switched):
         """The CLF's own LQR law toward the active q (or the lattice point nearest the state), clipped."""

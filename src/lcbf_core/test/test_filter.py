@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
-from lcbf_core.reference import ReferenceFilter
+from lcbf_core.reference import ReferenceFilter, candidates
 from lcbf_core.sim import rk4_step
 
 EMPTY3 = CubeWorld(np.zeros((0, 3)), np.zeros(0))
@@ -212,3 +212,67 @@ def test_the_floor_holds_when_the_bounds_are_walls(uav, walls):
         assert filt.cache.at(np.array([15, 15, 0])) < 0              # q on the floor: no CBF there
     else:
         assert lowest < 0.0
+
+
+def test_a_switch_searched_ahead_takes_the_larger_h_of_the_search_and_the_active_q(uav, random_world):
+    """search_ahead() after each step (as the node runs it, once the command is out): every later switch takes
+    the argmax found at the state before (brute force, reference.candidates) or keeps q_j, whichever has the
+    larger h at its own state; the step itself never searches the lattice again, and h_j >= 0 throughout."""
+    model, P = uav
+    world = random_world(4, n=50, extent=7)
+    filt = LyapunovCBFFilter(model, P, world)
+    searched_in_step = []
+    search = filt._search
+
+    def counted(x, t):
+        searched_in_step.append(in_step[0])
+        return search(x, t)
+    filt._search, in_step = counted, [False]
+    x = model.equilibrium([-9, -9, -9])
+    u_nom = np.array([0.12, 0.1, 10.9])
+
+    def h_at(index, x):
+        y = x - model.T @ (index * filt.dq)
+        return filt.cache.at(index) - 0.5 * y @ P @ y
+    expected_ahead, changes = None, 0
+    for i in range(150):
+        t = i * 0.01
+        before = None if filt.active is None else filt.active.copy()
+        in_step[0] = True
+        out = filt.step(t, x, u_nom)
+        in_step[0] = False
+        assert out.status == 'ok' and out.h >= -1e-9
+        if expected_ahead is not None:
+            chosen = expected_ahead if h_at(expected_ahead, x) > h_at(before, x) else before
+            np.testing.assert_array_equal(np.rint(out.q / filt.dq), chosen)
+            changes += not np.array_equal(chosen, before)
+        filt.search_ahead()
+        qs, Ds, Vs = candidates(x, P, model.T, filt.b, filt.dq, world, 0.2, filt.eps)
+        best = int(np.argmax(Ds - Vs))
+        h_active = h_at(filt.active, x)
+        expected_ahead = np.rint(qs[best] / filt.dq).astype(int) if Ds[best] - Vs[best] > h_active else filt.active
+        x = rk4_step(model, x, out.u, 0.01)
+    print(f'{changes} switches to the point searched ahead')
+    assert changes >= 5 and searched_in_step.count(True) == 1        # the first step's alone
+
+
+def test_a_point_searched_ahead_is_taken_only_where_its_h_beats_the_active_one_s(uav):
+    """_adopt_ahead's rule at a fresh state: a point with the lower h there is not taken; the higher one is; one
+    searched more than two switch periods before is not looked at (the step searches itself)."""
+    model, P = uav
+    filt = LyapunovCBFFilter(model, P, CubeWorld([[2.0, 0.0, 0.0]], [2.0]))
+    x = model.equilibrium([0.0, 0.0, 0.0])
+    u = np.array([0.0, 0.0, 9.81 / 0.91])
+    active = np.rint(filt.step(0.0, x, u).q / filt.dq).astype(int)
+    worse = active + [-1, 0, 0]
+    h = [filt.active_h(x) for filt.active in (worse, active)]
+    assert 0 <= h[0] < h[1]
+    searched = []
+    search = filt._search
+    filt._search = lambda x, t: searched.append(t) or search(x, t)
+    for t, start, ahead in ((0.01, active, (0.0, worse)),        # the worse is not taken
+                            (0.02, worse, (0.01, active)),      # the better is
+                            (0.05, worse, (0.02, active))):     # too old: the step's own search finds it
+        filt.active, filt._ahead = start, ahead
+        np.testing.assert_array_equal(np.rint(filt.step(t, x, u).q / filt.dq), active)
+    assert searched == [0.05]

@@ -211,6 +211,8 @@ class SafetyFilterNode(Node):
         level = LEVELS[out.status] if nominal_fresh else max(LEVELS[out.status], diagnostics.WARN)
         self.send(out.u, self.x_stamp, out.status, level, message, out, u_nom, solve_ms,
                   self.nominal if nominal_fresh else None)
+        # The next switch's lattice search, now that the command is out: off the odom -> command path.
+        self.filter.search_ahead()
         self.published += 1
         if self.published % 10 == 0:
             self.publish_level_set(out)
