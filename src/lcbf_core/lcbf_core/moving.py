@@ -178,6 +178,8 @@ class MovingMargin:
             return D, rate
         centres, velocities = moving.at(t), moving.velocities
         half = self._grown_half(moving)
+        if len(q) == 1 and self.margin.is_diagonal:
+            return self._at_one_point(centres, velocities, half, q[0], D, with_rate)
         if len(q) > 1:
             # First the cubes near the points' bounding box at all (the same bound, box to box; for one point
             # it is the bound below).
@@ -206,6 +208,21 @@ class MovingMargin:
             d_dt = np.zeros(gap.shape[:2])                      # dD/dt = s'(m) grad m . v of that cube
             d_dt[rows, cols] = slope * np.einsum('pd,pd->p', grad, velocities[cols])
             rate[lower] = d_dt[lower, nearest[lower]]
+        return D, rate
+
+    def _at_one_point(self, centres, velocities, half, q, D, with_rate):
+        """__call__ at one point q (k,) for a diagonal M, the active q's every step: (16) for every cube at once
+        (as cheap as the bound that prunes them), then s of the least m alone, s being non-decreasing."""
+        delta = centres - q
+        p = np.maximum(np.abs(delta) - half[:, None], 0.0)                              # (13)
+        m = 0.5 * (p * p) @ self.margin.scale                                           # (16)
+        i = int(np.argmin(m))
+        s, slope = self.saturate(m[i])
+        rate = np.zeros(1)
+        if s - self.eps < D[0]:
+            D[0] = s - self.eps
+            if with_rate:                               # s'(m) grad m . v, grad m as BoxMargin.with_gradient
+                rate[0] = slope * float((self.margin.scale * p[i] * np.sign(delta[i])) @ velocities[i])
         return D, rate
 
     def on_lattice(self, moving, lo, hi, dq, t, below, where=None):

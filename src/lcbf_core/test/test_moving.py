@@ -62,6 +62,9 @@ def test_moving_D_and_its_rate_against_brute_force(M, horizon):
     smooth = np.abs(numeric - rate) < 1e-3
     assert smooth.mean() > 0.97                  # the rest sit where the minimising piece changes
     assert np.count_nonzero(rate) > 50           # the moving cubes do attain the min at many points
+    # One point at a time (the active q's, every step: its own path for a diagonal M), the same numbers.
+    one = np.array([np.concatenate(mm(cubes, p[None], t, [d])) for p, d in zip(q, below)])
+    np.testing.assert_allclose(one, np.column_stack([D, rate]), atol=1e-12)
 
 
 def test_frozen_adds_the_cubes_where_they_are():
