@@ -226,14 +226,15 @@ class MovingMargin:
         return D, rate
 
     def on_lattice(self, moving, lo, hi, dq, t, below, where=None):
-        """D on the lattice box lo..hi (indices (k,), step dq) at time t: `below` (the static D, of the box's
-        shape) where the moving cubes do not bring it under.  D alone, for the switch.  s is non-decreasing, so
-        the least s(m_i) - eps is s of the least m_i: one saturate for the box.  For a diagonal M, m (16) is a sum
-        of one term per axis, so it is worked out on the axes and summed by broadcasting; otherwise point by
-        point (__call__), at the points `where` (a mask of the box; default all) only."""
+        """D on the lattice box lo..hi (indices (k,), step dq) at time t, at the points `where` (a mask of the box;
+        default all): `below` (the static D, of the box's shape) elsewhere and where the moving cubes do not
+        bring it under.  D alone, for the switch.  s is non-decreasing, so the least s(m_i) - eps is s of the
+        least m_i: one saturate for the points.  For a diagonal M, m (16) is a sum of one term per axis, so it is
+        worked out on the axes and summed at the points (by broadcasting for the whole box); otherwise point by
+        point (__call__)."""
         D = np.array(below, float)
         known = D[~np.isnan(D)]                        # nan: not computed (not a candidate), stays nan
-        if moving is None or not len(moving) or not known.size:
+        if moving is None or not len(moving) or not known.size or (where is not None and not where.any()):
             return D
         if not self.margin.is_diagonal:
             mask = np.ones(D.shape, bool) if where is None else where
@@ -249,6 +250,13 @@ class MovingMargin:
         axes = (lo[:, None] + np.arange(max(size))) * dq                            # (k, longest): each axis
         p = np.maximum(np.abs(centres[:, :, None] - axes) - half[:, None, None], 0.0)                   # (13)
         terms = 0.5 * self.margin.scale[:, None] * p * p                            # (N, k, longest): (16) per axis
+        if where is not None:                          # (N, points): m of each near cube at each point asked
+            at = np.nonzero(where)
+            least = terms[:, 0, at[0]]
+            for d in range(1, k):
+                least = least + terms[:, d, at[d]]
+            D[at] = np.minimum(D[at], self.saturate(least.min(axis=0), with_slope=False)[0] - self.eps)
+            return D
         least = terms[:, 0, :size[0]].reshape((len(half), size[0]) + (1,) * (k - 1))
         for d in range(1, k):                          # (N, box): m of each near cube at each point
             least = least + terms[:, d, :size[d]].reshape((len(half),) + (1,) * d + (size[d],) + (1,) * (k - 1 - d))

@@ -146,9 +146,10 @@ def test_D_on_the_lattice_box_is_brute_force_at_every_point(M, k):
     D = mm.on_lattice(cubes, lo, hi, dq, t, below)
     np.testing.assert_allclose(D, expected, rtol=0, atol=1e-12)
     assert np.mean(D < below) > 0.3                               # the cubes do lower D over much of the box
-    where = rng.uniform(size=below.shape) < 0.5                    # the points the switch needs, for a coupled M
+    where = rng.uniform(size=below.shape) < 0.5                    # the points the switch needs
     D = mm.on_lattice(cubes, lo, hi, dq, t, below, where=where)
     np.testing.assert_allclose(D[where], expected[where], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(D[~where], below[~where])
     # Points a step_budget left uncomputed (nan) stay nan and do not hide the cubes from the others.
     partial = np.where(rng.uniform(size=below.shape) < 0.3, np.nan, below)
     known = ~np.isnan(partial)
