@@ -4,7 +4,8 @@ lcbf-sim's demo flight (config/uav3d_sim.yaml, its start and goal, seed 0) twice
 switch_period of 10 ms and at 1 ms (the planner's command_period with it).  Per run: the filter step's
 p50 / p99 / max, and the hold's dip, how far the active CBF's h falls at the true state while an input is
 held (h at the step minus the least h_true over its period).  The dip is first order in the period, so it
-should be 10x smaller at 1 ms; the step must stay well inside the 1 ms period.
+should be 10x smaller at 1 ms; the step must stay well inside the 1 ms period.  Each flight's step_budget is
+the shipped one's share of its period (3 ms of 10 ms; 0.3 ms at 1 kHz).
 """
 import os
 import sys
@@ -18,11 +19,15 @@ from lcbf_core.params import load_config
 
 CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config', 'uav3d_sim.yaml')
 PERIODS = (0.01, 0.001)
+BUDGET_SHARE = 0.3      # step_budget / switch_period
 
 
 def fly(period):
     config = load_config(CONFIG)
     config['safety_filter']['switch_period'] = config['planner']['command_period'] = period
+    # The shipped step_budget's share of the period (3 ms of 10): at 1 kHz 0.3 ms, so a slab of new D(q) points
+    # spreads over the next steps instead of one step taking a few periods.
+    config['safety_filter']['step_budget'] = BUDGET_SHARE * period * 1e3
     start, goal = (np.array(v, float) for v in (config['sim_plant']['start'], config['lcbf_sim']['goal']))
     _, result = cli.simulate(config, truth_from(config), start, goal, 0)
     return result
