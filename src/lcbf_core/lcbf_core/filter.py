@@ -43,10 +43,11 @@ class FilterOutput:
     status one of 'ok', 'hold_limited' ((18) can be met, the condition over the hold cannot: the LQR law),
     'moving_infeasible' (no input meets the moving cubes' condition: u meets the static cubes' alone),
     'fallback_infeasible', 'fallback_outside', 'invalid_input';
-    n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 (the static cubes' D) at the last switch;
+    n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 (the static cubes' D) at the last lattice
+    search (the switch's, or search_ahead's after the step before);
     switched: whether this step re-selected q; constraint_residual: Lf h + Lg h u + gamma h
     (>= 0 when the CBF condition holds; nan when no input meets it); deferred: lattice points with
-    V(x - Tq) < b whose D the step_budget left for later steps at the last switch (they were not candidates).
+    V(x - Tq) < b whose D the step_budget left for later steps at the last search (they were not candidates).
     """
 
     u: np.ndarray
