@@ -119,8 +119,8 @@ SECTIONS = {
               read_only=True),
         Param('dt_min', 1e-3, 'lower bound of the switch period (s)', 1e-5, 1.0, read_only=True),
         Param('step_budget', 3.0, 'time a switch may spend computing D(q) of points not cached (ms); the rest '
-              'waits for later steps, the active CBF kept meanwhile (docs/speed.md); about 30% of switch_period (0.3 at '
-              '1 kHz); 0: no limit', 0.0, 1e3,
+              'waits for later steps, the active CBF kept meanwhile (docs/speed.md); about 30% of switch_period '
+              '(0.3 at 1 kHz); 0: no limit', 0.0, 1e3,
               read_only=True),
         Param('qp_solver', 'closed_form', 'QP backend: closed_form or proxsuite',
               choices=('closed_form', 'proxsuite'), read_only=True),
