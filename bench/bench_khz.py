@@ -19,15 +19,15 @@ from lcbf_core.params import load_config
 
 CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config', 'uav3d_sim.yaml')
 PERIODS = (0.01, 0.001)
-BUDGET_SHARE = 0.3      # step_budget / switch_period
 
 
 def fly(period):
     config = load_config(CONFIG)
-    config['safety_filter']['switch_period'] = config['planner']['command_period'] = period
-    # The shipped step_budget's share of the period (3 ms of 10): at 1 kHz 0.3 ms, so a slab of new D(q) points
+    # The shipped step_budget's share of its period (3 ms of 10): at 1 kHz 0.3 ms, so a slab of new D(q) points
     # spreads over the next steps instead of one step taking a few periods.
-    config['safety_filter']['step_budget'] = BUDGET_SHARE * period * 1e3
+    f = config['safety_filter']
+    f['step_budget'] *= period / f['switch_period']
+    f['switch_period'] = config['planner']['command_period'] = period
     start, goal = (np.array(v, float) for v in (config['sim_plant']['start'], config['lcbf_sim']['goal']))
     _, result = cli.simulate(config, truth_from(config), start, goal, 0)
     return result

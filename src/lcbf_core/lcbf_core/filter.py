@@ -206,11 +206,12 @@ class LyapunovCBFFilter:
                 out = self._step(t, self.estimator.state(x, min(stamp, t), t), u_nom)
             if not np.isfinite(out.u).all():
                 out = self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, out.switched, math.nan)
+                self._last_state = None
         self.estimator.record(t, out.u)
         return out
 
     def _step(self, t, x, u_nom):
-        self._last_state = t, x
+        self._last_state = t, x.copy()               # x may be the caller's own array
         switched = False
         if self.active is None or self.last_switch is None or t < self.last_switch \
                 or t - self.last_switch >= self.switch_period - 1e-9:
@@ -303,13 +304,15 @@ class LyapunovCBFFilter:
         if self._last_state is None or self.active is None:
             return
         t, x = self._last_state
-        found = self._search(x, t)
+        with np.errstate(all='ignore'):
+            found = self._search(x, t)
         if found is not None:
             self._ahead = t, (self.active if found is KEEP else found)
 
     def _adopt_ahead(self, x, t):
         """Switch to search_ahead()'s point if its h at x is above the active's; False (the step then searches
-        itself) when there is none from the last two switch periods, or the active's h is negative at x."""
+        itself) when there is no active q or no search from the last two switch periods (nor one from a later
+        time: the clock went back), or the active's h at x is negative or nan."""
         ahead, self._ahead = self._ahead, None
         if ahead is None or self.active is None or not 0.0 <= t - ahead[0] <= 2 * self.switch_period:
             return False

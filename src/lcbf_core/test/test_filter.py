@@ -258,7 +258,8 @@ def test_a_switch_searched_ahead_takes_the_larger_h_of_the_search_and_the_active
 
 def test_a_point_searched_ahead_is_taken_only_where_its_h_beats_the_active_one_s(uav):
     """_adopt_ahead's rule at a fresh state: a point with the lower h there is not taken; the higher one is; one
-    searched more than two switch periods before is not looked at (the step searches itself)."""
+    searched more than two switch periods before, or an active q whose h is negative there, makes the step
+    search itself."""
     model, P = uav
     filt = LyapunovCBFFilter(model, P, CubeWorld([[2.0, 0.0, 0.0]], [2.0]))
     x = model.equilibrium([0.0, 0.0, 0.0])
@@ -272,7 +273,8 @@ def test_a_point_searched_ahead_is_taken_only_where_its_h_beats_the_active_one_s
     filt._search = lambda x, t: searched.append(t) or search(x, t)
     for t, start, ahead in ((0.01, active, (0.0, worse)),        # the worse is not taken
                             (0.02, worse, (0.01, active)),      # the better is
-                            (0.05, worse, (0.02, active))):     # too old: the step's own search finds it
+                            (0.05, worse, (0.02, active)),      # too old: the step's own search finds it
+                            (0.07, active + [12, 0, 0], (0.06, active))):   # an active with h < 0 there: too
         filt.active, filt._ahead = start, ahead
         np.testing.assert_array_equal(np.rint(filt.step(t, x, u).q / filt.dq), active)
-    assert searched == [0.05]
+    assert searched == [0.05, 0.07]
