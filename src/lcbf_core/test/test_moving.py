@@ -90,11 +90,27 @@ CASES = {   # start, goal, cube centre, velocity: a cube that crosses the route 
 }
 
 
-def fly(case, frozen_cubes):
+class SearchingAhead:
+    """The filter as safety_filter runs it: the switch's lattice search after each step (search_ahead)."""
+
+    def __init__(self, filt):
+        self.filt = filt
+
+    def step(self, *args, **kwargs):
+        out = self.filt.step(*args, **kwargs)
+        self.filt.search_ahead()
+        return out
+
+    def __getattr__(self, name):
+        return getattr(self.filt, name)
+
+
+def fly(case, frozen_cubes, ahead=False):
     """(result, deficits): per step that met the moving cubes' condition (status 'ok', the same q_j at the next
     step), how far h_j, by brute force over the cube where it truly was and with the filter's inflation, fell
     below the hold's bound (1 - gamma dt) h_j by the next step (positive: the condition failed).  The cube
-    does not bounce within these flights; the map has no static cube, so D(q) = b - eps without it."""
+    does not bounce within these flights; the map has no static cube, so D(q) = b - eps without it.
+    ahead: the filter searches ahead, as the node runs it."""
     config = load_config('config/uav3d_moving.yaml')
     world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=(np.zeros(3), np.full(3, 14.0)))
     start, goal, centre, velocity = (np.array(v, float) for v in CASES[case])
@@ -102,7 +118,7 @@ def fly(case, frozen_cubes):
     filt, planner = make_filter(config, world), make_planner(config, world, seed=0)
     planner.set_goal(goal)
     dt = filt.switch_period
-    result = run_scenario(planner.model, world, filt, planner, start, goal, 40.0,
+    result = run_scenario(planner.model, world, SearchingAhead(filt) if ahead else filt, planner, start, goal, 40.0,
                           moving=MovingTruth(cubes, 0.1, frozen_cubes), control_period=dt)
 
     def true_h(x, q, t):
@@ -127,6 +143,13 @@ def test_on_every_step_that_meets_the_moving_condition_the_true_h_keeps_it(case)
     assert len(deficits) > 300 and deficits.max() <= 1e-4, deficits.max()
     _, frozen = fly(case, frozen_cubes=True)     # the static filter, same updates: its steps break it
     assert frozen.max() > 1e-2, frozen.max()
+
+
+@pytest.mark.parametrize('case', CASES)
+def test_searched_ahead_as_the_node_runs_it_the_true_h_keeps_the_moving_condition_too(case):
+    result, deficits = fly(case, frozen_cubes=False, ahead=True)
+    assert not result.collided and result.reached_goal
+    assert len(deficits) > 300 and deficits.max() <= 1e-4, deficits.max()
 
 
 @pytest.mark.parametrize('k', [2, 3])
