@@ -189,7 +189,11 @@ class LyapunovCBFFilter:
         nan if none."""
         if self.active is None:
             return math.nan
-        return self._active_D(t)[0] - self.lattice.V_at(np.asarray(x, float), self.active * self.dq)
+        return self._h_of(self.active, np.asarray(x, float), t)
+
+    def _h_of(self, index, x, t):
+        """h_q(x, t) = D(q, t) - V(x - Tq) (10) at the lattice index (k,)."""
+        return self._D_of(index, t)[0] - self.lattice.V_at(x, index * self.dq)
 
     def step(self, t, x, u_nom, stamp=None) -> FilterOutput:
         """Safe input for state x (n,) and nominal u_nom (m,) at time t (s). Never raises on numbers.
@@ -316,12 +320,11 @@ class LyapunovCBFFilter:
         ahead, self._ahead = self._ahead, None
         if ahead is None or self.active is None or not 0.0 <= t - ahead[0] <= 2 * self.switch_period:
             return False
-        h_active = self._D_of(self.active, t)[0] - self.lattice.V_at(x, self.active * self.dq)
+        h_active = self._h_of(self.active, x, t)
         if not h_active >= 0.0:
             return False
-        index = ahead[1]
-        if self._D_of(index, t)[0] - self.lattice.V_at(x, index * self.dq) > h_active:
-            self.active = index
+        if self._h_of(ahead[1], x, t) > h_active:
+            self.active = ahead[1]
         return True
 
     def _switch(self, x, t):
