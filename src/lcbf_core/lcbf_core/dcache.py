@@ -248,6 +248,15 @@ class DCache:
         self._last = box, D, not np.isnan(D).any(), bound if beat is not None else None
         return D
 
+    def upper(self, lo, hi):
+        """An upper bound of D over the box lo..hi of the last lookup: D where computed, else the bound that lookup
+        pruned with (b - eps without one)."""
+        box, D, whole, bound = self._last
+        assert box == (tuple(lo), tuple(hi)), 'upper() is of the last lookup\'s box'
+        if whole:
+            return D
+        return np.where(np.isnan(D), self.b - self.eps if bound is None else bound, D)
+
     def needed(self, D, order, beat, bound=None):
         """The points of D (the box's, nan where not computed) that lookup(order=order, beat=beat) needs: order < b
         and bound - order (default self.bound(D)) at least beat and the best D - order over the computed points

@@ -18,6 +18,7 @@ from .checks import non_negative, positive
 from .dcache import DCache
 from .estimator import StateEstimator
 from .lattice import Lattice
+from .lead import Lead
 from .model_error import disturbance
 from .moving import MovingMargin
 from .qp import make_solver
@@ -128,7 +129,9 @@ class LyapunovCBFFilter:
         self.last_switch = None
         self._last_state = None     # (t, x) of the last step, for search_ahead()
         self._ahead = None          # (t, lattice index) that search_ahead() found
+        self._lead = None           # lead.Lead of the last search, for the switches after it
         self.n_candidates = self.deferred = 0
+        self.searches_skipped = 0   # switches that kept q_j on the lead alone, without a lattice search
 
     @property
     def world(self):
@@ -153,6 +156,7 @@ class LyapunovCBFFilter:
 
     def adopt_world(self, update):
         """Apply what prepare_world() worked out (microseconds); returns how many cubes changed."""
+        self._lead = None                            # D changed: the lead of the last search no longer holds
         return self.cache.adopt(update)
 
     def set_moving(self, moving):
@@ -181,7 +185,7 @@ class LyapunovCBFFilter:
 
     def reset(self):
         """Forget the active CBF and the inputs sent (e.g. after the robot was moved); the next step switches."""
-        self.active, self.last_switch, self._ahead, self._last_state = None, None, None, None
+        self.active, self.last_switch, self._ahead, self._last_state, self._lead = None, None, None, None, None
         self.estimator.reset()
 
     def active_h(self, x, t=0.0):
@@ -342,11 +346,11 @@ class LyapunovCBFFilter:
         The active q stays when its h is still the larger: sampling at the switch period can
         carry V(x - Tq_j) just past b, and dropping q_j then would jump to a far lower h.
         """
-        box = self.lattice.box(x)
-        if box is None:
+        extent = self.lattice.extent(x)
+        if extent is None:
             self.n_candidates = self.deferred = 0
             return None
-        inside = box.values < self.b
+        lo, hi = extent[:2]
         h_active = -np.inf
         if self.active is not None:
             D_active = self._active_D(t)[0]
@@ -356,27 +360,41 @@ class LyapunovCBFFilter:
         # the best found: bounded from the points computed, the argmax is exact and a cold step computes a fraction
         # of the box.  With them, the whole box, as the moving cubes' D is taken at the points that beat h_active.
         # Moving cubes too far to lower D in the box (other robots across the room) count as none.
-        near = self.moving_margin.affects(self.moving, box.lo * self.dq, box.hi * self.dq, t)
+        near = self.moving_margin.affects(self.moving, lo * self.dq, hi * self.dq, t)
         moving = self.moving if near else None
+        lead, self._lead = self._lead, None
+        if moving is None and lead is not None and h_active > 0.0 and np.array_equal(lead.index, self.active):
+            if lead.keeps(x, lo, hi):
+                self.searches_skipped += 1
+                self._lead = lead
+                return KEEP
+        values = self.lattice.values(*extent)
+        inside = values < self.b
         deadline = time.perf_counter() + self.step_budget if self.step_budget else None
-        D = self.cache.lookup(box.lo, box.hi, box.values, deadline, beat=h_active if moving is None else None)
+        D = self.cache.lookup(lo, hi, values, deadline, beat=h_active if moving is None else None)
         self.deferred = self.cache.left
         candidates = inside & (D > 0)                 # not the deferred or unneeded (nan) points
         self.n_candidates = int(np.count_nonzero(candidates))
         if self.n_candidates == 0:
             # No point is a candidate: keep the active only if it beats every point left uncomputed.
             return KEEP if not self.deferred and bool((inside & np.isnan(D)).any()) else None
-        h = np.where(candidates, D - box.values, -np.inf)
+        h = np.where(candidates, D - values, -np.inf)
         if moving is not None:
             # Moving cubes only lower D: the points whose static h is not above the active one's cannot win.
-            D_moving = self.moving_margin.on_lattice(moving, box.lo, box.hi, self.dq, t, D, where=h > h_active)
-            h = np.where(candidates & (D_moving > 0), D_moving - box.values, -np.inf)
+            D_moving = self.moving_margin.on_lattice(moving, lo, hi, self.dq, t, D, where=h > h_active)
+            h = np.where(candidates & (D_moving > 0), D_moving - values, -np.inf)
         best = np.argmax(h)
         if h.flat[best] == -np.inf:                   # the moving cubes leave no candidate
             return None
         if h_active > -np.inf and h_active >= h.flat[best]:
-            return KEEP
-        return box.lo + np.array(np.unravel_index(best, h.shape))
+            found = KEEP
+        else:
+            found = lo + np.array(np.unravel_index(best, h.shape))
+        h_found = h_active if found is KEEP else h.flat[best]
+        if moving is None and h_found > 0.0:
+            self._lead = Lead(self.lattice.TtP, self.dq, x, self.active if found is KEEP else found, h_found,
+                              self.cache.upper(lo, hi) - values - h_found, lo, hi)
+        return found
 
     def _fallback(self, x, t, status, switched):
         """The CLF's own LQR law toward the active q (or the lattice point nearest the state), clipped."""

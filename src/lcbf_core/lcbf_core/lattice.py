@@ -43,6 +43,11 @@ class Lattice:
     def box(self, x):
         """LatticeBox around the ellipsoid of x (n,), or None when r^2 <= 0 (outside every level set) or the
         position is too far out for the lattice."""
+        extent = self.extent(x)
+        return None if extent is None else LatticeBox(extent[0], extent[1], self.values(*extent))
+
+    def extent(self, x):
+        """(lo, hi, q0, v0) of box(x) without V over it: v0 = min over q of 2 V(x - Tq); None as box()."""
         q0 = self.H_inv @ (self.TtP @ x)
         if not np.abs(q0).max() < self.dq * 2.0 ** 50:
             return None                                  # beyond ~1e14 m a double cannot resolve the lattice
@@ -54,9 +59,9 @@ class Lattice:
         half = np.sqrt(r2 * self.H_inv_diag)
         lo = np.ceil((q0 - half) / self.dq).astype(int)
         hi = np.floor((q0 + half) / self.dq).astype(int)
-        if np.any(hi < lo):
+        if (hi < lo).any():
             return None
-        return LatticeBox(lo, hi, self.values(lo, hi, q0, v0))
+        return lo, hi, q0, v0
 
     def values(self, lo, hi, q0, v0):
         """V(x - Tq) = 0.5 v0 + 0.5 (q - q0)'H(q - q0), eq. (40) about q0, on the lattice lo..hi: one term per

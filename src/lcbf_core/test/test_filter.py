@@ -115,19 +115,22 @@ def test_switching_at_most_once_per_period(uav, random_world):
     assert last_switch is not None
 
 
-@pytest.mark.parametrize('qp_solver', ['closed_form', 'proxsuite'])
-def test_agrees_with_reference_algorithm_1(uav, random_world, qp_solver):
-    """The paper's filter (18) at the instant, as Algorithm 1 has it; the hold's tightening is checked in
-    test_safety_beyond_paper.py against its own reference."""
+@pytest.mark.parametrize('qp_solver, period', [('closed_form', 0.01), ('proxsuite', 0.01), ('closed_form', 0.002)])
+def test_agrees_with_reference_algorithm_1(uav, random_world, qp_solver, period):
+    """The paper's filter (18) at the instant, as Algorithm 1 has it, switching every step; the hold's tightening is
+    checked in test_safety_beyond_paper.py against its own reference.  Most switches keep q_j on the last search's
+    lead (lead.py) without searching, the more so at the shorter period: the argmax is the brute force's all the
+    same."""
     model, P = uav
     world = random_world(2, n=50, extent=7)
-    filt = LyapunovCBFFilter(model, P, world, qp_solver=qp_solver, enforce_over_hold=False)
+    filt = LyapunovCBFFilter(model, P, world, qp_solver=qp_solver, enforce_over_hold=False, switch_period=period)
     ref = ReferenceFilter(model, P, world)
     x = model.equilibrium([-9, -9, -9])
     rng = np.random.default_rng(3)
-    for i in range(150):
+    steps = int(round(1.5 / period))
+    for i in range(steps):
         u_nom = np.array([rng.uniform(-0.17, 0.17), rng.uniform(-0.17, 0.17), rng.uniform(5, 14)])
-        out = filt.step(i * 0.01, x, u_nom)
+        out = filt.step(i * period, x, u_nom)
         u_ref, q_ref, h_ref, n_ref, feasible = ref.step(x, u_nom)
         assert out.n_candidates <= n_ref          # D only where a point can beat the best: the same argmax
         if out.status == 'ok':
@@ -136,7 +139,8 @@ def test_agrees_with_reference_algorithm_1(uav, random_world, qp_solver):
             assert out.h == pytest.approx(h_ref, abs=1e-9)
             np.testing.assert_allclose(out.u, u_ref, atol=1e-6)
             assert out.constraint_residual >= -1e-9
-        x = rk4_step(model, x, out.u, 0.01)
+        x = rk4_step(model, x, out.u, period)
+    assert filt.searches_skipped >= (0.2 if period == 0.01 else 0.5) * steps
 
 
 @pytest.mark.parametrize('fixture, b, u_push', [
