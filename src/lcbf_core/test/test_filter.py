@@ -127,8 +127,7 @@ def test_agrees_with_reference_algorithm_1(uav, random_world, qp_solver, period)
     ref = ReferenceFilter(model, P, world)
     x = model.equilibrium([-9, -9, -9])
     rng = np.random.default_rng(3)
-    steps = int(round(1.5 / period))
-    for i in range(steps):
+    for i in range(150):
         u_nom = np.array([rng.uniform(-0.17, 0.17), rng.uniform(-0.17, 0.17), rng.uniform(5, 14)])
         out = filt.step(i * period, x, u_nom)
         u_ref, q_ref, h_ref, n_ref, feasible = ref.step(x, u_nom)
@@ -140,7 +139,7 @@ def test_agrees_with_reference_algorithm_1(uav, random_world, qp_solver, period)
             np.testing.assert_allclose(out.u, u_ref, atol=1e-6)
             assert out.constraint_residual >= -1e-9
         x = rk4_step(model, x, out.u, period)
-    assert filt.searches_skipped >= (0.2 if period == 0.01 else 0.5) * steps
+    assert filt.searches_skipped >= (30 if period == 0.01 else 75)
 
 
 @pytest.mark.parametrize('fixture, b, u_push', [
