@@ -33,10 +33,9 @@ class Lead:
         """Whether c still has the largest h_q at state x (its lattice box lo..hi), as a search would find: True only
         when every other point is certain to be more than TOLERANCE below it."""
         w = self.dq * (self.TtP @ (x - self.x))
-        reach = np.maximum(np.maximum(self.index - self.lo, self.hi - self.index),
-                           np.maximum(self.index - lo, hi - self.index))
-        # Every point not kept: h_q(x) - h_c(x) <= -h_c(x_s) + |w| . max |q - q_c| over both boxes (a point outside
-        # both has V(x - Tq) > b, so h_q(x) < 0, and the caller's h_c(x) > 0).
-        if not float(np.abs(w) @ np.maximum(reach, 0)) - self.h < -TOLERANCE:
+        # Every point not kept: h_q(x) - h_c(x) <= -h_c(x_s) + the most w . (q - q_c) over the box around both boxes
+        # (a point outside both has V(x - Tq) > b, so h_q(x) < 0, and the caller's h_c(x) > 0).
+        ends = np.where(w > 0, np.maximum(self.hi, hi), np.minimum(self.lo, lo)) - self.index
+        if not float(w @ ends) - self.h < -TOLERANCE:
             return False
         return not len(self.behind) or float((self.behind + self.offsets @ w).max()) < -TOLERANCE   # exactly (10)

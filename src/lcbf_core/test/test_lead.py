@@ -60,7 +60,8 @@ def test_a_lead_keeps_its_point_only_where_the_brute_force_argmax_is_it(uav, ran
 
 def test_a_lead_with_no_point_ahead_gives_up_where_a_point_outside_its_box_could_overtake(uav):
     """Every point but c behind by more than h_c(x_s) (none kept): the lead still gives up once the state has moved
-    so far that the bound -h_c(x_s) + |T'P(x - x_s)| . max |q - q_c| lets a point outside the box overtake c."""
+    so far that the bound -h_c(x_s) + max (x - x_s)'PT(q - q_c) over both boxes lets a point outside the box
+    overtake c."""
     model, P = uav
     filt = LyapunovCBFFilter(model, P, EMPTY3)
     lattice, dq = filt.lattice, filt.dq
@@ -73,8 +74,9 @@ def test_a_lead_with_no_point_ahead_gives_up_where_a_point_outside_its_box_could
     for s in np.geomspace(1e-3, 1.0, 40):
         x = x_s + s * move
         lo_x, hi_x = lattice.extent(x)[:2]
-        reach = np.maximum.reduce([index - lo, hi - index, index - lo_x, hi_x - index]) * dq
-        bound = np.abs(lattice.TtP @ (x - x_s)) @ reach
+        w = lattice.TtP @ (x - x_s)
+        corner = np.where(w > 0, np.maximum(hi, hi_x), np.minimum(lo, lo_x)) * dq        # the farthest along w
+        bound = w @ (corner - index * dq)
         assert lead.keeps(x, lo_x, hi_x) == (bound < h - 1e-9)
     assert not lead.keeps(x_s + move, *lattice.extent(x_s + move)[:2])
 
