@@ -129,9 +129,11 @@ def test_agrees_with_reference_algorithm_1(uav, random_world, qp_solver, period)
     rng = np.random.default_rng(3)
     for i in range(150):
         u_nom = np.array([rng.uniform(-0.17, 0.17), rng.uniform(-0.17, 0.17), rng.uniform(5, 14)])
+        skipped = filt.searches_skipped
         out = filt.step(i * period, x, u_nom)
         u_ref, q_ref, h_ref, n_ref, feasible = ref.step(x, u_nom)
-        assert out.n_candidates <= n_ref          # D only where a point can beat the best: the same argmax
+        if filt.searches_skipped == skipped:      # a search at this state (else the count is the last search's)
+            assert out.n_candidates <= n_ref      # D only where a point can beat the best: the same argmax
         if out.status == 'ok':
             assert feasible
             np.testing.assert_allclose(out.q, q_ref, atol=1e-12)

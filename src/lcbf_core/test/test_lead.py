@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from lcbf_core import CubeWorld, LyapunovCBFFilter
+from lcbf_core.dcache import DCache
 from lcbf_core.lead import Lead
 from lcbf_core.reference import candidates
 
@@ -94,3 +95,41 @@ def test_a_map_change_drops_the_lead(uav, random_world):
     assert filt.searches_skipped == 1
     filt.step(0.03, x, model.u_eq)
     assert filt.searches_skipped == 2
+
+
+def test_moved_in_position_a_lead_never_keeps_a_point_that_a_full_search_drops(uav):
+    """Random states and moves (every state, or the position alone, 1 mm to 1 m): wherever c's h is positive at x
+    (the filter's condition to ask) and the lead keeps c, c leads every other point of the full box, D computed
+    everywhere by a cache of its own.  Fails without the bound for the points not kept, or with w's sign flipped."""
+    model, P = uav
+    rng = np.random.default_rng(7)
+    world = CubeWorld(rng.uniform(-7, 7, (60, 3)), np.full(60, 1.5))
+    filt = LyapunovCBFFilter(model, P, world)
+    full = DCache(world, filt.M, filt.b, filt.eps, filt.dq, 0.2)
+    kept = 0
+    for trial in range(300):
+        x_s = model.equilibrium(rng.uniform(-5, 5, 3)) + rng.normal(size=model.n) * 0.3
+        filt.reset()
+        filt.step(0.0, x_s, model.u_eq)
+        lead = filt._lead
+        if lead is None:
+            continue
+        for move in (rng.normal(size=model.n), model.T @ rng.normal(size=3)):
+            for scale in np.geomspace(1e-3, 1.0, 25):
+                x = x_s + scale * move
+                extent = filt.lattice.extent(x)
+                if extent is None:
+                    continue
+                lo, hi = extent[:2]
+                V = filt.lattice.values(*extent)
+                D = full.lookup(lo, hi)
+                h = np.where((V < filt.b) & (D > 0), D - V, -np.inf)
+                place = tuple(lead.index - lo)
+                if not all(0 <= i < n for i, n in zip(place, h.shape)) or not h[place] > 0:
+                    continue
+                if lead.keeps(x, lo, hi):
+                    kept += 1
+                    others = h.copy()
+                    others[place] = -np.inf
+                    assert others.max() < h[place] - 1e-9
+    assert kept >= 1000
