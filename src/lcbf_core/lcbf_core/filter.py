@@ -362,12 +362,12 @@ class LyapunovCBFFilter:
         # Moving cubes too far to lower D in the box (other robots across the room) count as none.
         near = self.moving_margin.affects(self.moving, lo * self.dq, hi * self.dq, t)
         moving = self.moving if near else None
-        lead, self._lead = self._lead, None
-        if moving is None and lead is not None and h_active > 0.0 and np.array_equal(lead.index, self.active):
-            if lead.keeps(x, lo, hi):
-                self.searches_skipped += 1
-                self._lead = lead
-                return KEEP
+        lead = self._lead
+        if moving is None and lead is not None and h_active > 0.0 and np.array_equal(lead.index, self.active) \
+                and lead.keeps(x, lo, hi):
+            self.searches_skipped += 1
+            return KEEP
+        self._lead = None
         values = self.lattice.values(*extent)
         inside = values < self.b
         deadline = time.perf_counter() + self.step_budget if self.step_budget else None

@@ -23,9 +23,7 @@ class Lead:
         self.TtP, self.dq, self.x, self.index, self.h = TtP, dq, x.copy(), index.copy(), float(h)
         self.lo, self.hi = lo.copy(), hi.copy()
         ahead = behind > -self.h
-        place = tuple(index - lo)
-        if all(0 <= i < n for i, n in zip(place, behind.shape)):
-            ahead[place] = False
+        ahead[tuple(index - lo)] = False               # c is in the box: h_c(x_s) > 0 puts V(x_s - Tq_c) < b
         self.behind = behind[ahead]
         self.offsets = np.argwhere(ahead) + (lo - index)
 
