@@ -2,10 +2,12 @@
 
 lcbf-sim's demo flight (config/uav3d_sim.yaml, its start and goal, seed 0) twice: at the shipped
 switch_period of 10 ms and at 1 ms (the planner's command_period with it).  Per run: the filter step's
-p50 / p99 / max, and the hold's dip, how far the active CBF's h falls at the true state while an input is
-held (h at the step minus the least h_true over its period).  The dip is first order in the period, so it
-should be 10x smaller at 1 ms; the step must stay well inside the 1 ms period.  Each flight's step_budget is
-the shipped one's share of its period (3 ms of 10 ms; 0.3 ms at 1 kHz).
+p50 / p99 / max (state to command: lcbf-sim, as safety_filter, searches for the next switch once the
+command is out), the p99 / max of the period's whole work (the step and that search), and the hold's dip,
+how far the active CBF's h falls at the true state while an input is held (h at the step minus the least
+h_true over its period).  The dip is first order in the period, so it should be 10x smaller at 1 ms; the
+step must stay well inside the 1 ms period, its work inside it.  Each flight's step_budget is the shipped
+one's share of its period (3 ms of 10 ms; 0.3 ms at 1 kHz).
 """
 import os
 import sys
@@ -36,8 +38,9 @@ def fly(period):
 def main():
     if hasattr(os, 'sched_setaffinity'):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
-    print('| switch period | steps | reached | collided | step p50 (ms) | p99 | max | dip max | dip p99 | h_true_min |')
-    print('|---|---|---|---|---|---|---|---|---|---|')
+    print('| switch period | steps | reached | collided | step p50 (ms) | p99 | max | work p99 (ms) | max | dip max | '
+          'dip p99 | h_true_min |')
+    print('|---|---|---|---|---|---|---|---|---|---|---|---|')
     runs = {}
     for period in PERIODS:
         t0 = time.perf_counter()
@@ -46,16 +49,18 @@ def main():
         s = r.summary()
         print(f"| {period * 1e3:g} ms | {s['steps']} | {s['reached_goal']} | {s['collided']} | "
               f"{np.percentile(r.step_ms, 50):.3f} | {np.percentile(r.step_ms, 99):.3f} | {r.step_ms.max():.3f} | "
+              f"{np.percentile(r.work_ms, 99):.3f} | {r.work_ms.max():.3f} | "
               f"{np.nanmax(dips):.5f} | {np.nanpercentile(dips, 99):.5f} | {s['h_true_min']} |"
               f"  ({time.perf_counter() - t0:.0f} s)")
     slow, fast = (runs[p] for p in PERIODS)
     ratio = np.nanmax(slow.h - slow.h_true) / np.nanmax(fast.h - fast.h_true)
-    p99 = np.percentile(fast.step_ms, 99)
+    p99, work = np.percentile(fast.step_ms, 99), np.percentile(fast.work_ms, 99)
     checks = [
         ('1 kHz: both flights reach the goal with no collision and h_true_min >= 0',
          all(r.reached_goal and not r.collided and np.nanmin(r.h_true) >= 0 for r in runs.values())),
         (f'1 kHz: the hold dip 10x smaller than at 10 ms (got {ratio:.2f}x)', ratio >= 10.0),
         (f'1 kHz: step p99 <= 0.5 ms (got {p99:.3f} ms)', p99 <= 0.5),
+        (f'1 kHz: the step and the search after it p99 <= 1 ms, the period (got {work:.3f} ms)', work <= 1.0),
     ]
     for text, ok in checks:
         print(f'{"PASS" if ok else "FAIL"}  {text}')

@@ -30,15 +30,28 @@ def rk4_step(model, x, u, dt, d=None):
     return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
+def timed_step(safety, t, x, u_nom, stamp, ahead=True):
+    """safety.step, then (ahead) its search for the next switch (search_ahead; baselines have none), as
+    safety_filter runs them: the command first, the lattice search once it is out.  (out, the step's ms, the
+    search's ms)."""
+    t0 = time.perf_counter()
+    out = safety.step(t, x, u_nom, stamp=stamp)
+    t1 = time.perf_counter()
+    if ahead:
+        getattr(safety, 'search_ahead', lambda: None)()
+    return out, (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3
+
+
 @dataclass
 class ScenarioResult:
     """Per control step: t (s), state x, input u, nominal u_nom, h (at the measured state), h_true (the
     active CBF's h at the true state, least over the step's integration steps), filter status, active q,
-    step time (ms), the moving cubes' centres (empty without); h_true None where no true state was at hand
-    (the node demo), and then the summary leaves h_true_min out.  unavoidable: for a collision, the proof that
-    no input could have avoided it (reach.prove_unavoidable), {'from_s': t0, 'at_s': t*}, or None.
-    deferred_steps: steps whose switch left points for later (the filter's step_budget).  model_error: the
-    plant's constant factors and gust amplitude when it is not the filter's model (model_error.py), or None."""
+    step time (ms, state to command), the moving cubes' centres (empty without); h_true None where no true
+    state was at hand (the node demo), and then the summary leaves h_true_min out.  unavoidable: for a
+    collision, the proof that no input could have avoided it (reach.prove_unavoidable), {'from_s': t0,
+    'at_s': t*}, or None.  deferred_steps: steps whose switch left points for later (the filter's step_budget).
+    model_error: the plant's constant factors and gust amplitude when it is not the filter's model
+    (model_error.py), or None.  work_ms: per step, the step and the search ahead after it (ms), or None."""
 
     t: np.ndarray
     x: np.ndarray
@@ -60,6 +73,7 @@ class ScenarioResult:
     unavoidable: dict = None
     deferred_steps: int = 0
     model_error: dict = None
+    work_ms: np.ndarray = None
 
     def summary(self):
         statuses = np.array(self.status)
@@ -72,8 +86,7 @@ class ScenarioResult:
             'min_clearance_m': round(float(self.min_clearance_m), 4),
             'time_to_goal_s': None if not self.reached_goal else round(float(self.time_to_goal_s), 3),
             'h_min': least(self.h),
-            'filter_step_ms': {name: round(float(np.percentile(self.step_ms, pct)), 4)
-                               for name, pct in (('p50', 50), ('p99', 99), ('max', 100))},
+            'filter_step_ms': percentiles(self.step_ms),
             'fallback_steps': int(np.sum((statuses != 'ok') & (statuses != 'hold_limited'))),
             'hold_limited_steps': int(np.sum(statuses == 'hold_limited')),
             'deferred_steps': int(self.deferred_steps),
@@ -82,6 +95,7 @@ class ScenarioResult:
             'seed': int(self.seed),
             **({} if self.h_true is None else {'h_true_min': least(self.h_true)}),
             **({} if self.model_error is None else {'model_error': self.model_error}),
+            **({} if self.work_ms is None else {'filter_work_ms': percentiles(self.work_ms)}),
         }
 
 
@@ -91,13 +105,18 @@ def outside_map(world, points):
                                              np.any(points > world.bounds[1] + 1.0))
 
 
+def percentiles(ms):
+    """p50, p99 and max of step times (ms), for summary.json."""
+    return {name: round(float(np.percentile(ms, pct)), 4) for name, pct in (('p50', 50), ('p99', 99), ('max', 100))}
+
+
 def least(values):
     return None if not np.isfinite(values).any() else round(float(np.nanmin(values)), 5)
 
 
 def run_scenario(model, world, safety, planner, start, goal, duration, control_period=0.01, dt=1e-3,
                  robot_radius=0.2, goal_tolerance=0.5, noise=0.0, delay=0.0, seed=0, method='lcbf',
-                 progress=None, sensed=None, moving=None, plant=None, gust=None):
+                 progress=None, sensed=None, moving=None, plant=None, gust=None, ahead=True):
     """Fly start -> goal for at most `duration` s; stops at the goal, on a collision, or more than
     1 m outside the map's bounds (left_map).
 
@@ -111,7 +130,8 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     moving: a moving.MovingTruth; its cubes move (and count for collisions) at every integration step and
     are told to the filter and the planner every update_period (docs/moving.md).
     plant: the model the true state flies (default `model`, the filter's); gust: a model_error.Gust, an
-    unmodelled acceleration held over each control step.
+    unmodelled acceleration held over each control step.  ahead: the filter's next switch searched after each
+    step, as safety_filter runs it (timed_step); without, each switch searches in its own step (Algorithm 1).
     A collision is checked for a proof that it was unavoidable (reach.prove_unavoidable) from the true state
     at the last time the filter was told something it could not have predicted of the cubes near the robot:
     the first update after the last change of such a cube's velocity (a bounce; every later update only
@@ -124,7 +144,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     pos = list(model.position_index)
     x = model.equilibrium(np.asarray(start, float))
     history = [x.copy()] * (delay_steps + 1)
-    rows = {key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'h_true', 'status', 'q', 'ms', 'moving')}
+    rows = {key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'h_true', 'status', 'q', 'ms', 'work_ms', 'moving')}
     cubes, next_update, known = (moving.cubes if moving else None), 0.0, world
     updates = [(0.0, x.copy(), cubes)]               # every update of the cubes: time, true state, the truth
     news = np.zeros(len(cubes) if cubes is not None else 0, int)   # per cube: the update of its last new velocity
@@ -154,9 +174,9 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
                 planner.set_moving(cubes)
         measured = history[0] + rng.normal(size=model.n) * noise if noise > 0 else history[0]
         u_nom = planner.command(measured, t).u
-        t0 = time.perf_counter()
-        out = safety.step(t, measured, u_nom, stamp=t - delay_steps * control_period)
-        rows['ms'].append((time.perf_counter() - t0) * 1e3)
+        out, step_ms, ahead_ms = timed_step(safety, t, measured, u_nom, t - delay_steps * control_period, ahead)
+        rows['ms'].append(step_ms)
+        rows['work_ms'].append(step_ms + ahead_ms)
         deferred += getattr(out, 'deferred', 0) > 0
         for key, value in (('t', t), ('x', x.copy()), ('u', out.u), ('u_nom', u_nom), ('h', out.h),
                            ('status', out.status), ('q', out.q)):
@@ -200,7 +220,7 @@ def run_scenario(model, world, safety, planner, start, goal, duration, control_p
     return ScenarioResult(
         t=np.array(rows['t']), x=np.array(rows['x']), u=np.array(rows['u']), u_nom=np.array(rows['u_nom']),
         h=np.array(rows['h'], float), h_true=np.array(rows['h_true'], float), status=rows['status'],
-        q=np.array(rows['q']), step_ms=np.array(rows['ms']),
+        q=np.array(rows['q']), step_ms=np.array(rows['ms']), work_ms=np.array(rows['work_ms']),
         reached_goal=reached, collided=collided, min_clearance_m=min_clearance, time_to_goal_s=t_goal,
         left_map=left, method=method, seed=seed, moving=np.array(rows['moving']), unavoidable=unavoidable,
         deferred_steps=deferred)

@@ -6,7 +6,6 @@ those it yields to (Bodies.cubes).  The nodes and `lcbf-sim --swarm` (run_swarm:
 share this code.
 """
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,7 +13,7 @@ import numpy as np
 from .factory import make_filter, make_moving, make_planner, walled
 from .moving import MovingCubes, MovingTruth, joined
 from .params import ConfigError
-from .sim import CLEARANCE_RANGE, ScenarioResult, outside_map, rk4_step
+from .sim import CLEARANCE_RANGE, ScenarioResult, outside_map, percentiles, rk4_step, timed_step
 
 # m/s: a robot slower than this (hovering, waiting, arrived) is routed around by every planner, whatever the names.
 STILL_SPEED = 0.1
@@ -155,8 +154,7 @@ class SwarmResult:
             'robot_collisions': int(self.robot_collisions),
             'min_separation_m': round(float(self.min_separation_m), 4),
             'min_clearance_m': min(s['min_clearance_m'] for s in each),
-            'filter_step_ms': {name: round(float(np.percentile(steps, pct)), 4)
-                               for name, pct in (('p50', 50), ('p99', 99), ('max', 100))},
+            'filter_step_ms': percentiles(steps),
             'robots': [{'robot': i, **{key: s[key] for key in (
                 'reached_goal', 'collided', 'time_to_goal_s', 'min_clearance_m', 'h_min', 'fallback_steps',
                 'deferred_steps')}, 'hit': hit} for i, (s, hit) in enumerate(zip(each, self.hits))],
@@ -184,7 +182,7 @@ def run_swarm(model, world, filters, planners, starts, goals, duration, control_
     x = [model.equilibrium(np.asarray(s, float)) for s in starts]
     u = [model.u_eq.copy() for _ in range(n)]
     bodies = Bodies(body_stale)
-    rows = [{key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'status', 'q', 'ms')} for _ in range(n)]
+    rows = [{key: [] for key in ('t', 'x', 'u', 'u_nom', 'h', 'status', 'q', 'ms', 'work_ms')} for _ in range(n)]
     clearance = np.full(n, np.inf)
     collided, reached, t_goal, left, deferred = np.zeros(n, bool), np.zeros(n, bool), np.full(n, np.nan), \
         np.zeros(n, bool), np.zeros(n, int)
@@ -208,10 +206,10 @@ def run_swarm(model, world, filters, planners, starts, goals, duration, control_
         for i in np.flatnonzero(~collided):
             filters[i].set_moving(joined(told, bodies.cubes(t, names[i])))
             u_nom = planners[i].command(x[i], t).u
-            t0 = time.perf_counter()
-            out = filters[i].step(t, x[i], u_nom, stamp=t)
+            out, step_ms, ahead_ms = timed_step(filters[i], t, x[i], u_nom, t)
             record = rows[i]
-            record['ms'].append((time.perf_counter() - t0) * 1e3)
+            record['ms'].append(step_ms)
+            record['work_ms'].append(step_ms + ahead_ms)
             for key, value in (('t', t), ('x', x[i].copy()), ('u', out.u), ('u_nom', u_nom), ('h', out.h),
                                ('status', out.status), ('q', out.q)):
                 record[key].append(value)
@@ -253,7 +251,7 @@ def run_swarm(model, world, filters, planners, starts, goals, duration, control_
     results = [ScenarioResult(
         t=np.array(r['t']), x=np.array(r['x']), u=np.array(r['u']), u_nom=np.array(r['u_nom']),
         h=np.array(r['h'], float), h_true=None, status=r['status'], q=np.array(r['q']), step_ms=np.array(r['ms']),
-        reached_goal=bool(reached[i]), collided=bool(collided[i] and not left[i]),
+        work_ms=np.array(r['work_ms']), reached_goal=bool(reached[i]), collided=bool(collided[i] and not left[i]),
         min_clearance_m=float(clearance[i]), time_to_goal_s=float(t_goal[i]), left_map=bool(left[i]),
         method='lcbf', seed=seed, deferred_steps=int(deferred[i])) for i, r in enumerate(rows)]
     return SwarmResult(results, hits, robot_collisions, separation)

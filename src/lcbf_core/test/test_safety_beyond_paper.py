@@ -20,7 +20,7 @@ class Constant:
         return self
 
 
-def push_at_a_cube(model, P, hold, seconds=8.0, delay=0.0, compensate=True, b=None):
+def push_at_a_cube(model, P, hold, seconds=8.0, delay=0.0, compensate=True, b=None, ahead=True):
     """Full push at a cube 4 m ahead (run_scenario, lcbf-sim's loop): the ScenarioResult."""
     k = model.k
     centre = np.zeros(k)
@@ -33,20 +33,24 @@ def push_at_a_cube(model, P, hold, seconds=8.0, delay=0.0, compensate=True, b=No
         push[:2] = model.u_max[:2]                # full tilt in x and y: past the cube's edge
     else:
         push[:] = [model.u_max[0], 0.0]           # (21): f1 alone tilts the planar robot toward +x
-    return run_scenario(model, world, filt, Constant(push), np.zeros(k), np.full(k, 50.0), seconds, delay=delay)
+    return run_scenario(model, world, filt, Constant(push), np.zeros(k), np.full(k, 50.0), seconds, delay=delay,
+                        ahead=ahead)
 
 
 @pytest.mark.parametrize('fixture', ['uav', 'planar'])
 def test_h_stays_non_negative_over_the_hold_at_every_integration_step(fixture, request):
-    """enforce_over_hold: h_j >= 0 at every 1 ms step of the true state; the paper's (18) alone dips below."""
+    """enforce_over_hold: h_j >= 0 at every 1 ms step of the true state, each switch searched in its step
+    (Algorithm 1) or ahead (the node); the paper's (18) alone dips below.  Where it dips depends on the switches:
+    on this push it does with Algorithm 1's (searched ahead, its h settles 0.04-0.08 above 0)."""
     model, P = request.getfixturevalue(fixture)
-    held = push_at_a_cube(model, P, hold=True)
-    paper = push_at_a_cube(model, P, hold=False)
-    print(f'{fixture}: h_true_min {held.summary()["h_true_min"]} with the hold condition, '
-          f'{paper.summary()["h_true_min"]} with (18) alone')
-    assert not held.collided and np.nanmin(held.h_true) >= 0.0
+    paper = push_at_a_cube(model, P, hold=False, ahead=False)
+    for ahead in (False, True):
+        held = push_at_a_cube(model, P, hold=True, ahead=ahead)
+        print(f'{fixture}: h_true_min {held.summary()["h_true_min"]} with the hold condition (ahead {ahead}), '
+              f'{paper.summary()["h_true_min"]} with (18) alone')
+        assert not held.collided and np.nanmin(held.h_true) >= 0.0
+        assert np.all(np.array(held.status) == 'ok')
     assert np.nanmin(paper.h_true) < 0.0               # the check can fail: without it, h dips
-    assert np.all(np.array(held.status) == 'ok')
 
 
 def test_the_hold_tightening_is_near_the_exact_nonlinear_optimum(uav, random_world):
