@@ -8,7 +8,7 @@ import pytest
 import yaml
 from scipy.integrate import solve_ivp
 
-from lcbf_core import CubeWorld, cli, models
+from lcbf_core import CubeWorld, LyapunovCBFFilter, clf, cli, models
 from lcbf_core.maps import load_map
 from lcbf_core.params import load_config
 from lcbf_core.planner import NominalPlanner
@@ -60,6 +60,22 @@ def test_collision_is_detected_without_a_filter():
 
     result = run_scenario(model, world, NoFilter(model), Straight(), [1.0, 1.0, 1.0], np.array([8.0, 1, 1]), 10.0)
     assert result.collided and result.min_clearance_m <= 0
+
+
+@pytest.mark.parametrize('ahead', [True, False])
+def test_the_runner_searches_ahead_after_each_step_as_the_node_does(ahead):
+    """run_scenario calls the filter's search_ahead once after every step (ahead=False: never); the step's time
+    is state to command, the work's the step and the search."""
+    model = models.get('uav10')
+    world = CubeWorld([[4.0, 1.0, 1.0]], [2.0], bounds=([0, 0, 0], [10, 10, 10]))
+    filt = LyapunovCBFFilter(model, clf.lqr(model), world)
+    calls, search = [], filt.search_ahead
+    filt.search_ahead = lambda: calls.append(filt._last_state[0]) or search()
+    planner = NominalPlanner(model, world)
+    planner.set_goal([8.0, 1.0, 1.0])
+    result = run_scenario(model, world, filt, planner, [1.0, 1.0, 1.0], np.array([8.0, 1, 1]), 0.5, ahead=ahead)
+    assert calls == (list(result.t) if ahead else [])
+    assert np.all(result.work_ms >= result.step_ms) and result.summary()['filter_work_ms']['max'] > 0
 
 
 def small_map(tmp_path, k):
