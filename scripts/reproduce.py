@@ -49,8 +49,9 @@ def one_run(job):
     config['safety_filter']['enforce_over_hold'] = False                # and the paper's (18), at the instant only
     world = load_map(os.path.join(MAPS, map_name))
     noise = PLANAR_NOISE if world.k == 2 else 0.0
+    # ahead=False: each switch searches in its own step, Algorithm 1's order, and its time is in the step's
     model, result = simulate(config, world, np.array(start, float), np.array(goal, float), seed, method,
-                             noise=noise)
+                             noise=noise, ahead=False)
     pos = result.x[:, list(model.position_index)]
     vel = result.x[:, [i + 1 for i in model.position_index]]
     return name, seed, result.summary(), result.step_ms, (pos, np.linalg.norm(vel, axis=1)), (result.t, result.h)

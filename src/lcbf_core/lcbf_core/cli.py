@@ -83,12 +83,13 @@ def make_safety(method, config, world):
 
 
 def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noise=None, delay=None,
-             progress=None, unknown=False, frozen=False, mismatch=None, gust=None, check_b=False):
+             progress=None, unknown=False, frozen=False, mismatch=None, gust=None, check_b=False, ahead=True):
     """One scenario from a loaded config: returns (model, ScenarioResult).  unknown: the filter and the planner
     know only what the simulated sensor has shown them of `world`.  The map_server section's moving_* add
     moving cubes, told every moving_period as velocities (frozen: as static cubes where they are).
     mismatch, gust (default: sim_plant's): the plant's model error (model_error.py), seeded by `seed`.  check_b:
-    the start-up check of b (certificates.py), as lcbf-sim does it; ConfigError when b is refuted and refused."""
+    the start-up check of b (certificates.py), as lcbf-sim does it; ConfigError when b is refuted and refused.
+    ahead: the filter searches for its next switch after each step, as safety_filter does (run_scenario)."""
     sim, scen = config['sim_plant'], config['lcbf_sim']
     duration = scen['duration'] if duration is None else duration
     noise = sim['noise'] if noise is None else noise
@@ -127,7 +128,7 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
                           dt=sim['integration_step'], robot_radius=sim['robot_radius'],
                           goal_tolerance=config['planner']['goal_tolerance'], noise=noise, delay=delay,
                           seed=seed, method=method, progress=progress, sensed=sensed, moving=moving,
-                          plant=plant, gust=gusts)
+                          plant=plant, gust=gusts, ahead=ahead)
     result.model_error = model_error
     return planner.model, result
 

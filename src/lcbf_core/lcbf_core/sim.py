@@ -37,8 +37,10 @@ def timed_step(safety, t, x, u_nom, stamp, ahead=True):
     t0 = time.perf_counter()
     out = safety.step(t, x, u_nom, stamp=stamp)
     t1 = time.perf_counter()
-    if ahead:
-        getattr(safety, 'search_ahead', lambda: None)()
+    search = getattr(safety, 'search_ahead', None) if ahead else None
+    if search is None:
+        return out, (t1 - t0) * 1e3, 0.0
+    search()
     return out, (t1 - t0) * 1e3, (time.perf_counter() - t1) * 1e3
 
 
@@ -49,9 +51,10 @@ class ScenarioResult:
     step time (ms, state to command), the moving cubes' centres (empty without); h_true None where no true
     state was at hand (the node demo), and then the summary leaves h_true_min out.  unavoidable: for a
     collision, the proof that no input could have avoided it (reach.prove_unavoidable), {'from_s': t0,
-    'at_s': t*}, or None.  deferred_steps: steps whose switch left points for later (the filter's step_budget).
-    model_error: the plant's constant factors and gust amplitude when it is not the filter's model
-    (model_error.py), or None.  work_ms: per step, the step and the search ahead after it (ms), or None."""
+    'at_s': t*}, or None.  deferred_steps: steps whose last search (searched ahead, the one after the step
+    before) left points for later (the filter's step_budget).  model_error: the plant's constant factors and
+    gust amplitude when it is not the filter's model (model_error.py), or None.  work_ms: per step, the step
+    and the search ahead after it (ms), or None."""
 
     t: np.ndarray
     x: np.ndarray
@@ -105,13 +108,13 @@ def outside_map(world, points):
                                              np.any(points > world.bounds[1] + 1.0))
 
 
-def percentiles(ms):
-    """p50, p99 and max of step times (ms), for summary.json."""
-    return {name: round(float(np.percentile(ms, pct)), 4) for name, pct in (('p50', 50), ('p99', 99), ('max', 100))}
-
-
 def least(values):
     return None if not np.isfinite(values).any() else round(float(np.nanmin(values)), 5)
+
+
+def percentiles(ms):
+    """p50, p99 and max of times (ms), for summary.json."""
+    return {name: round(float(np.percentile(ms, pct)), 4) for name, pct in (('p50', 50), ('p99', 99), ('max', 100))}
 
 
 def run_scenario(model, world, safety, planner, start, goal, duration, control_period=0.01, dt=1e-3,

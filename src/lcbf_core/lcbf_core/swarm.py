@@ -155,6 +155,7 @@ class SwarmResult:
             'min_separation_m': round(float(self.min_separation_m), 4),
             'min_clearance_m': min(s['min_clearance_m'] for s in each),
             'filter_step_ms': percentiles(steps),
+            'filter_work_ms': percentiles(np.concatenate([r.work_ms for r in self.robots])),
             'robots': [{'robot': i, **{key: s[key] for key in (
                 'reached_goal', 'collided', 'time_to_goal_s', 'min_clearance_m', 'h_min', 'fallback_steps',
                 'deferred_steps')}, 'hit': hit} for i, (s, hit) in enumerate(zip(each, self.hits))],

@@ -90,27 +90,12 @@ CASES = {   # start, goal, cube centre, velocity: a cube that crosses the route 
 }
 
 
-class SearchingAhead:
-    """The filter as safety_filter runs it: the switch's lattice search after each step (search_ahead)."""
-
-    def __init__(self, filt):
-        self.filt = filt
-
-    def step(self, *args, **kwargs):
-        out = self.filt.step(*args, **kwargs)
-        self.filt.search_ahead()
-        return out
-
-    def __getattr__(self, name):
-        return getattr(self.filt, name)
-
-
 def fly(case, frozen_cubes, ahead=False):
     """(result, deficits): per step that met the moving cubes' condition (status 'ok', the same q_j at the next
     step), how far h_j, by brute force over the cube where it truly was and with the filter's inflation, fell
     below the hold's bound (1 - gamma dt) h_j by the next step (positive: the condition failed).  The cube
     does not bounce within these flights; the map has no static cube, so D(q) = b - eps without it.
-    ahead: the filter searches ahead, as the node runs it."""
+    ahead: the filter searches ahead, as the node runs it; else each switch searches in its step (Algorithm 1)."""
     config = load_config('config/uav3d_moving.yaml')
     world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=(np.zeros(3), np.full(3, 14.0)))
     start, goal, centre, velocity = (np.array(v, float) for v in CASES[case])
@@ -118,8 +103,8 @@ def fly(case, frozen_cubes, ahead=False):
     filt, planner = make_filter(config, world), make_planner(config, world, seed=0)
     planner.set_goal(goal)
     dt = filt.switch_period
-    result = run_scenario(planner.model, world, SearchingAhead(filt) if ahead else filt, planner, start, goal, 40.0,
-                          moving=MovingTruth(cubes, 0.1, frozen_cubes), control_period=dt)
+    result = run_scenario(planner.model, world, filt, planner, start, goal, 40.0,
+                          moving=MovingTruth(cubes, 0.1, frozen_cubes), control_period=dt, ahead=ahead)
 
     def true_h(x, q, t):
         truth = MovingCubes(cubes.at(t), [1.0], [velocity], stamp=t)

@@ -40,14 +40,15 @@ def push_at_a_cube(model, P, hold, seconds=8.0, delay=0.0, compensate=True, b=No
 @pytest.mark.parametrize('fixture', ['uav', 'planar'])
 def test_h_stays_non_negative_over_the_hold_at_every_integration_step(fixture, request):
     """enforce_over_hold: h_j >= 0 at every 1 ms step of the true state, each switch searched in its step
-    (Algorithm 1) or ahead (the node); the paper's (18) alone dips below.  Where it dips depends on the switches:
-    on this push it does with Algorithm 1's (searched ahead, its h settles 0.04-0.08 above 0)."""
+    (Algorithm 1) or ahead (the node); the paper's (18) alone dips below with Algorithm 1's switches.  Searched
+    ahead, (18) alone does not dip on this push (its h settles 0.04-0.08 above 0): there the hold's check is
+    one that did not regress, not one shown able to fail."""
     model, P = request.getfixturevalue(fixture)
     paper = push_at_a_cube(model, P, hold=False, ahead=False)
+    print(f'{fixture}: h_true_min {paper.summary()["h_true_min"]} with (18) alone')
     for ahead in (False, True):
         held = push_at_a_cube(model, P, hold=True, ahead=ahead)
-        print(f'{fixture}: h_true_min {held.summary()["h_true_min"]} with the hold condition (ahead {ahead}), '
-              f'{paper.summary()["h_true_min"]} with (18) alone')
+        print(f'{fixture}: h_true_min {held.summary()["h_true_min"]} with the hold condition (ahead {ahead})')
         assert not held.collided and np.nanmin(held.h_true) >= 0.0
         assert np.all(np.array(held.status) == 'ok')
     assert np.nanmin(paper.h_true) < 0.0               # the check can fail: without it, h dips

@@ -64,18 +64,36 @@ def test_collision_is_detected_without_a_filter():
 
 @pytest.mark.parametrize('ahead', [True, False])
 def test_the_runner_searches_ahead_after_each_step_as_the_node_does(ahead):
-    """run_scenario calls the filter's search_ahead once after every step (ahead=False: never); the step's time
-    is state to command, the work's the step and the search."""
+    """run_scenario has the filter search for its next switch after every step, off the step's clock, and the step
+    then takes that search's point instead of searching (ahead=False: every switch searches inside its step)."""
     model = models.get('uav10')
     world = CubeWorld([[4.0, 1.0, 1.0]], [2.0], bounds=([0, 0, 0], [10, 10, 10]))
     filt = LyapunovCBFFilter(model, clf.lqr(model), world)
-    calls, search = [], filt.search_ahead
-    filt.search_ahead = lambda: calls.append(filt._last_state[0]) or search()
+    searched, where = {'step': 0, 'ahead': 0}, []
+
+    def counted(method, name):
+        def call(*args, **kwargs):
+            where.append(name)
+            try:
+                return method(*args, **kwargs)
+            finally:
+                where.pop()
+        return call
+
+    search = filt._search
+
+    def counted_search(*args):
+        searched[where[-1]] += 1
+        return search(*args)
+
+    filt._search = counted_search
+    filt.step, filt.search_ahead = counted(filt.step, 'step'), counted(filt.search_ahead, 'ahead')
     planner = NominalPlanner(model, world)
     planner.set_goal([8.0, 1.0, 1.0])
     result = run_scenario(model, world, filt, planner, [1.0, 1.0, 1.0], np.array([8.0, 1, 1]), 0.5, ahead=ahead)
-    assert calls == (list(result.t) if ahead else [])
-    assert np.all(result.work_ms >= result.step_ms) and result.summary()['filter_work_ms']['max'] > 0
+    steps = len(result.t)
+    assert searched == ({'step': 1, 'ahead': steps} if ahead else {'step': steps, 'ahead': 0})
+    assert ('filter_work_ms' in result.summary()) and np.all(result.work_ms >= result.step_ms)
 
 
 def small_map(tmp_path, k):
