@@ -9,6 +9,8 @@ import pytest
 from lcbf_core import CubeWorld, clf, models
 from lcbf_core.moving import MovingCubes
 from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, arrival, astar, way_out, with_blocked
+from lcbf_core.planner.laws import CARROT_LEADS, carrot
+from lcbf_core.planner.route import segment_free
 
 
 def bfs_length(blocked, start, goal):
@@ -410,3 +412,55 @@ def test_a_robot_flying_at_a_moving_cube_evades_it_and_not_a_still_one():
             target = planner._hold_target
             assert abs(target[1] - 5.0) >= 1.0 and abs(target[0] - 5.0) <= 1.5          # aside, not ahead
             np.testing.assert_allclose(cmd.u, clf.lqr_law(planar, planner.K_evade, x, target))
+
+
+def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clearance=0.0):
+    """laws.carrot's reference: every lead in turn, nearest first, until one fails."""
+    here = chosen = path.at(s)
+    escaping = s < clear_from
+    for lead in CARROT_LEADS[1:]:
+        if escaping and s + lead > clear_from:
+            break
+        point = path.at(s + lead)
+        y = x - model.equilibrium(point)
+        if 0.5 * y @ P @ y > level or not segment_free(grid, here, point, leaving=True):
+            break
+        if moving is not None and not escaping and moving.distance(point[None])[0] <= clearance:
+            break
+        chosen = point
+        if s + lead >= path.length:
+            break
+    return chosen
+
+
+@pytest.mark.parametrize('k', [2, 3])
+def test_the_carrot_tests_every_lead_at_once_as_one_by_one(k):
+    """carrot (all leads in one pass) against carrot_by_lead, on random cluttered maps, routes, states, moving
+    cubes and sweeps left: the same point every time, including routes that start in a blocked cell (leaving),
+    carrots cut short by a corner, the level set, a cube or the sweep, and routes shorter than the leads."""
+    rng = np.random.default_rng(5)
+    model = models.get('uav10' if k == 3 else 'planar_two_rotor')
+    P = clf.lqr(model)
+    cut = {'level': 0, 'corner': 0, 'end': 0}
+    for trial in range(300):
+        world = CubeWorld(rng.uniform(0, 12, (12, k)), rng.uniform(0.5, 2.0, 12),
+                          bounds=(np.zeros(k), np.full(k, 12.0)))
+        grid = OccupancyGrid(world, 0.5, 0.2)
+        route = Route(rng.uniform(0, 12, (rng.integers(1, 5), k)))
+        s = rng.uniform(0, route.length + 1.0)
+        if trial % 2:         # as A* routes are: through cell centres, samples on the cells' faces
+            route = Route(0.25 + 0.5 * rng.integers(0, 24, (rng.integers(1, 5), k)))
+            s = 0.125 * rng.integers(0, 8 * int(route.length) + 8)
+        x = model.equilibrium(route.at(s) + rng.normal(0, 0.3, k))
+        x[k:] += rng.normal(0, 0.5, model.n - k)
+        moving = MovingCubes(rng.uniform(0, 12, (3, k)), [1.0] * 3, rng.normal(0, 1, (3, k))) if trial % 3 else None
+        args = (model, P, rng.choice([2.0, 5.0, 50.0]), x, route, s, grid, rng.uniform(0, route.length + 1.0) *
+                (trial % 4 == 0), moving, 0.7)
+        got, want = carrot(*args), carrot_by_lead(*args)
+        assert np.array_equal(got, want), (trial, got, want)
+        lead = float(np.linalg.norm(want - route.at(s)))
+        cut['end'] += bool(np.allclose(want, route.at(route.length)))
+        cut['corner'] += 0.0 < lead < 5.9 and not segment_free(grid, route.at(s), route.at(s + lead + 0.2), True)
+        y = x - model.equilibrium(route.at(s + lead + 0.2))
+        cut['level'] += 0.0 < lead < 5.9 and 0.5 * y @ P @ y > args[2]
+    assert min(cut.values()) >= 10, cut                  # every way a carrot is cut short was met

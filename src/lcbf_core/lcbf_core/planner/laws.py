@@ -2,7 +2,7 @@
 (ours: the target it holds, from carrot())."""
 import numpy as np
 
-from .route import segment_free
+from .route import segments_free
 
 CARROT_LEADS = np.linspace(0.0, 6.0, 31)      # leads (m) tried for the carrot, nearest first
 
@@ -23,19 +23,23 @@ def carrot(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clear
     V(x - x_eq(carrot)) = 0.5 y'Py within `level` and, all the way there, a chord from s that stays free on
     `grid` (as clear of the cubes as the route): the law toward it outruns neither the level set nor the
     route's clearance at a corner.  Short of clear_from (the route leaves a moving cube's sweep there) it goes
-    no farther, the way the route was planned; past it, it stops short of a moving cube within `clearance`."""
-    here = point = chosen = path.at(s)
+    no farther, the way the route was planned; past it, it stops short of a moving cube within `clearance`.
+    Every lead is tested at once; the carrot is the last of the leading run that passes (the nearest first)."""
+    here = path.at(s)
     escaping = s < clear_from
-    for lead in CARROT_LEADS[1:]:
-        if escaping and s + lead > clear_from:
-            break
-        point = path.at(s + lead)
-        y = x - model.equilibrium(point)
-        if 0.5 * y @ P @ y > level or not segment_free(grid, here, point, leaving=True):
-            break
-        if moving is not None and not escaping and moving.distance(point[None])[0] <= clearance:
-            break
-        chosen = point
-        if s + lead >= path.length:
-            break
-    return chosen
+    leads = CARROT_LEADS[1:]
+    if escaping:
+        leads = leads[s + leads <= clear_from]
+    ends = np.flatnonzero(s + leads >= path.length)
+    if len(ends):
+        leads = leads[:ends[0] + 1]                    # up to the first at the route's end
+    if not len(leads):
+        return here
+    points = path.at_each(s + leads)
+    y = np.repeat(x[None], len(points), axis=0)
+    y[:, list(model.position_index)] -= points         # x - x_eq(point): the equilibrium is at rest, level
+    passes = (0.5 * np.einsum('ij,ij->i', y @ P, y) <= level) & segments_free(grid, here, points)
+    if moving is not None and not escaping:
+        passes &= moving.distance(points) > clearance
+    run = len(passes) if passes.all() else int(np.argmin(passes))
+    return points[run - 1] if run else here

@@ -18,6 +18,26 @@ def segment_free(grid, a, b, leaving=False):
     return not blocked.any()
 
 
+def segments_free(grid, a, ends):
+    """segment_free(grid, a, b, leaving=True) for each b of ends (E, k), at once: the same samples (np.linspace's
+    own arithmetic, i * (1 / steps) and the end exactly), so the same cells."""
+    steps = np.maximum(1, np.ceil(4 * np.linalg.norm(ends - a, axis=1) / grid.cell).astype(int))
+    counts = steps + 1
+    first = np.cumsum(counts) - counts                                    # each segment's first sample
+    segment = np.repeat(np.arange(len(ends)), counts)
+    i = np.arange(counts.sum()) - first[segment]
+    t = i * (1.0 / steps)[segment]
+    t[first + steps] = 1.0
+    points = a + t[:, None] * (ends[segment] - a)
+    cells = np.clip(np.floor((points - grid.origin) / grid.cell).astype(int), 0, np.array(grid.shape) - 1)
+    blocked = grid.blocked[tuple(cells.T)]
+    # leaving: a blocked sample counts once a free one came before it in its segment (none free: all pass)
+    free_so_far = np.cumsum(~blocked)
+    before = free_so_far[first] - (~blocked[first])                     # free samples before each segment
+    seen_free = free_so_far - before[segment] > 0
+    return np.add.reduceat(blocked & seen_free, first) == 0
+
+
 def shortcut(grid, points):
     """The route through `points` (M, k) with every corner dropped that a free straight line can skip
     (greedy line of sight from each kept point): close to the shortest free polyline."""
@@ -58,3 +78,11 @@ class Route:
         if i < 0:
             return self.points[0].copy()
         return self.points[i] + (s - self.s[i]) / max(self.seg_len[i], 1e-12) * self.seg[i]
+
+    def at_each(self, s):
+        """at() for each arc length of s (E,), at once: (E, k)."""
+        s = np.minimum(np.maximum(s, 0.0), self.length)
+        if len(self.seg) == 0:
+            return np.repeat(self.points[:1], len(s), axis=0)
+        i = np.minimum(np.searchsorted(self.s, s, 'right') - 1, len(self.seg) - 1)
+        return self.points[i] + ((s - self.s[i]) / np.maximum(self.seg_len[i], 1e-12))[:, None] * self.seg[i]
