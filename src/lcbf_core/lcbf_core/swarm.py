@@ -223,12 +223,12 @@ def run_swarm(model, world, filters, planners, starts, goals, duration, control_
             if cubes is not None:
                 cubes = cubes.advanced(dt, world.bounds)
             p = np.array([state[pos] for state in x])
-            if len(flying):                  # every flying robot's clearance at once (capped at `search` alike)
-                c = world.distance(p[flying], max_range=search) - robot_radius
+            for i in flying:
+                c = world.distance(p[i], max_range=search)[0] - robot_radius
                 if cubes is not None:
-                    c = np.minimum(c, cubes.distance(p[flying]) - robot_radius)
-                clearance[flying] = np.minimum(clearance[flying], c)
-                for i in flying[c <= 0]:
+                    c = min(c, cubes.distance(p[i])[0] - robot_radius)
+                clearance[i] = min(clearance[i], c)
+                if c <= 0:
                     collided[i], hits[i] = True, 'cube'
             apart = np.linalg.norm(p[:, None] - p[None], axis=2) - 2 * robot_radius
             np.fill_diagonal(apart, np.inf)
