@@ -437,12 +437,13 @@ def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=Non
 def test_the_carrot_tests_every_lead_at_once_as_one_by_one(k):
     """carrot (all leads in one pass) against carrot_by_lead, on random cluttered maps, routes, states, moving
     cubes and sweeps left: the same point every time, including routes that start in a blocked cell (leaving),
-    carrots cut short by a corner, the level set, a cube or the sweep, and routes shorter than the leads."""
+    carrots cut short by a corner, the level set (also at exactly a lead's V), a cube or the sweep, routes
+    shorter than the leads, and NaN states."""
     rng = np.random.default_rng(5)
     model = models.get('uav10' if k == 3 else 'planar_two_rotor')
     P = clf.lqr(model)
     cut = {'level': 0, 'corner': 0, 'end': 0}
-    for trial in range(300):
+    for trial in range(500):
         world = CubeWorld(rng.uniform(0, 12, (12, k)), rng.uniform(0.5, 2.0, 12),
                           bounds=(np.zeros(k), np.full(k, 12.0)))
         grid = OccupancyGrid(world, 0.5, 0.2)
@@ -454,8 +455,13 @@ def test_the_carrot_tests_every_lead_at_once_as_one_by_one(k):
         x = model.equilibrium(route.at(s) + rng.normal(0, 0.3, k))
         x[k:] += rng.normal(0, 0.5, model.n - k)
         moving = MovingCubes(rng.uniform(0, 12, (3, k)), [1.0] * 3, rng.normal(0, 1, (3, k))) if trial % 3 else None
-        args = (model, P, rng.choice([2.0, 5.0, 50.0]), x, route, s, grid, rng.uniform(0, route.length + 1.0) *
-                (trial % 4 == 0), moving, 0.7)
+        level = rng.choice([2.0, 5.0, 50.0])
+        if trial % 5 == 1:    # the level exactly one lead's V: the same rounding must decide
+            y = x - model.equilibrium(route.at(s + CARROT_LEADS[rng.integers(1, len(CARROT_LEADS))]))
+            level = 0.5 * y @ P @ y
+        if trial % 7 == 3:    # a state gone NaN: what the lead-by-lead loop does with it
+            x[k] = np.nan
+        args = (model, P, level, x, route, s, grid, rng.uniform(0, route.length + 1.0) * (trial % 4 == 0), moving, 0.7)
         got, want = carrot(*args), carrot_by_lead(*args)
         assert np.array_equal(got, want), (trial, got, want)
         lead = float(np.linalg.norm(want - route.at(s)))

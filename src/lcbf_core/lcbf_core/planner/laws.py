@@ -38,8 +38,10 @@ def carrot(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clear
     points = path.at_each(s + leads)
     y = np.repeat(x[None], len(points), axis=0)
     y[:, list(model.position_index)] -= points         # x - x_eq(point): the equilibrium is at rest, level
-    passes = (0.5 * np.einsum('ij,ij->i', y @ P, y) <= level) & segments_free(grid, here, points)
+    # V point by point, as 0.5 y'Py of one state is (a batched product rounds differently); a NaN fails nothing
+    V = np.array([0.5 * row @ P @ row for row in y])
+    passes = ~(V > level) & segments_free(grid, here, points)
     if moving is not None and not escaping:
-        passes &= moving.distance(points) > clearance
+        passes &= ~(moving.distance(points) <= clearance)
     run = len(passes) if passes.all() else int(np.argmin(passes))
     return points[run - 1] if run else here
