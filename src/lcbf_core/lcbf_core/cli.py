@@ -96,8 +96,9 @@ def simulate(config, world, start, goal, seed, method='lcbf', duration=None, noi
     delay = sim['delay'] if delay is None else delay
     mismatch = sim['mismatch'] if mismatch is None else mismatch
     gust = sim['gust'] if gust is None else gust
-    if duration <= 0 or noise < 0 or delay < 0:
-        raise ConfigError('--duration must be positive, --noise and --delay non-negative')
+    if not (0 < duration < float('inf') and 0 <= noise < float('inf') and 0 <= delay <= duration):
+        raise ConfigError(f'--duration must be positive and finite, --noise finite and non-negative, --delay in '
+                          f'[0, duration]; got {duration}, {noise} and {delay}')
     if not (0 <= mismatch < 1 and 0 <= gust < float('inf')):
         raise ConfigError(f'--mismatch must be in [0, 1) and --gust finite and non-negative, got {mismatch} and {gust}')
     if unknown and method != 'lcbf':

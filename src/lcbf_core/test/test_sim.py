@@ -153,6 +153,8 @@ def test_a_tiny_step_budget_defers_points_and_still_flies_safely_to_the_goal(tmp
     (['--config', 'config/uav3d_sim.yaml', '--out', 'x', '--method', 'rrt'], 'invalid choice'),
     (['--config', 'config/uav3d_sim.yaml', '--out', 'x', '--start', '1', '2'], 'expected 3 coordinates'),
     (['--config', 'config/uav3d_sim.yaml', '--out', 'x', '--duration', '-1'], 'duration'),
+    (['--config', 'config/uav3d_sim.yaml', '--out', 'x', '--duration', 'nan'], 'duration'),
+    (['--config', 'config/uav3d_sim.yaml', '--out', 'x', '--delay', '1e9'], 'delay'),
     (['--config', 'missing.yaml', '--out', 'x'], 'cannot read config'),
     (['--out', 'x'], 'required'),
 ])
