@@ -6,13 +6,18 @@ to 10% or 20%, or gusts: lcbf-sim's --mismatch and --gust).
 A band is (noise, delay, estimator): the estimator 'off' flies the measured state as it comes;
 'predict' predicts it over the delay (compensate_delay); 'observer' also blends it with the model's
 prediction (measurement_weight 0.3) and enforces the condition with a noise margin of 3 std. devs.
-(noise_margin 3).  The 30 ms / 0.02 band flies all three on the same seeds.  Writes
-docs/results/campaign.md, .json and campaign.png; exits 1 unless there are 0 collisions in every band
-(the estimator off included), h_true_min >= 0 in every noise-free run, and the 30 ms / 0.02 band's worst
-h_true_min is 5x closer to zero with the observer than off.  The model-error bands are measured, not gated:
-they fly the filter without its margin for model error (disturbance_bound 0), which the guarantee does not
-cover; the margin's own figures are in docs/safety.md, not yet bands of this campaign.
+(noise_margin 3); 'learn' predicts with the unmodelled acceleration learnt from the measurements
+(disturbance_observer 0.3 s).  The 30 ms / 0.02 band flies the first three on the same seeds, each
+model-error band 'predict' and 'learn'.  Writes docs/results/campaign.md, .json and campaign.png; exits 1
+unless there are 0 collisions in every band of noise and delay (the estimator off included) and in every
+model-error band flown with 'learn', h_true_min >= 0 in every noise-free run, and the 30 ms / 0.02 band's
+worst h_true_min is 5x closer to zero with the observer than off.  The model-error bands flown with
+'predict' (the filter that believes its model) are measured, not gated.
+
+--estimators E [E ...] flies only the bands of those estimators and keeps every other run of the
+campaign.json already in --out (the runs are seeded: a band flown again flies the same flights).
 """
+import json
 import os
 import sys
 
@@ -35,23 +40,26 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 WORLDS = [('planar_sim.yaml', 25.0, (20, 40, 60)), ('uav3d_sim.yaml', 30.0, (100, 200, 300))]
 ESTIMATORS = {'off': dict(compensate_delay=False),
               'predict': dict(compensate_delay=True),
-              'observer': dict(compensate_delay=True, measurement_weight=0.3, noise_margin=3.0)}
+              'observer': dict(compensate_delay=True, measurement_weight=0.3, noise_margin=3.0),
+              'learn': dict(compensate_delay=True, disturbance_observer=0.3)}
 # (noise, delay (s), estimators, runs per estimator, mismatch, gust (m/s^2))
 BANDS = [(0.0, 0.0, ('predict',), 80, 0.0, 0.0), (0.005, 0.01, ('observer',), 40, 0.0, 0.0),
          (0.02, 0.03, ('off', 'predict', 'observer'), 40, 0.0, 0.0), (0.05, 0.05, ('observer',), 60, 0.0, 0.0),
-         (0.0, 0.0, ('predict',), 40, 0.1, 0.0), (0.0, 0.0, ('predict',), 40, 0.2, 0.0),
-         (0.0, 0.0, ('predict',), 40, 0.0, 0.5)]
+         (0.0, 0.0, ('predict', 'learn'), 40, 0.1, 0.0), (0.0, 0.0, ('predict', 'learn'), 40, 0.2, 0.0),
+         (0.0, 0.0, ('predict', 'learn'), 40, 0.0, 0.5)]
 DURATION = 90.0        # (s) longest flight
 COMPARED = (0.02, 0.03)
 
 
-def jobs(scale):
-    """One job per (band, estimator, seed): the seed picks the world, density, nominal, map and route."""
+def jobs(scale, only=None):
+    """One job per (band, estimator, seed): the seed picks the world, density, nominal, map and route (only: these
+    estimators' bands alone)."""
     out = []
     for noise, delay, estimators, runs, mismatch, gust in BANDS:
         for seed in range(max(2, int(round(runs * scale)))):
             for estimator in estimators:
-                out.append((noise, delay, estimator, mismatch, gust, seed))
+                if only is None or estimator in only:
+                    out.append((noise, delay, estimator, mismatch, gust, seed))
     return out
 
 
@@ -141,6 +149,7 @@ def figure(runs, rows, path):
 def verdict(rows, runs):
     """(ok, lines): the issue's acceptance figures."""
     gated = [r for r in rows if not (r['mismatch'] or r['gust'])]
+    learnt = [r for r in rows if (r['mismatch'] or r['gust']) and r['estimator'] == 'learn']
     compared = {r['estimator']: r['h_true_min'] for r in gated if (r['noise'], r['delay_ms']) ==
                 (COMPARED[0], round(COMPARED[1] * 1e3))}
     ratio = compared['off'] / compared['observer'] if compared['observer'] < 0 else float('inf')
@@ -148,22 +157,30 @@ def verdict(rows, runs):
     noise_free = [r for r in runs if r['noise'] == 0 and r['delay'] == 0 and not (r['mismatch'] or r['gust'])]
     collisions = sum(r['collisions'] for r in gated)
     negative = sum(r['h_true_min'] is None or r['h_true_min'] < 0 for r in noise_free)
-    model_error = [f"{r['mismatch']:.0%} mismatch, {r['gust']} m/s^2 gusts: {r['collisions']} collisions in "
-                   f"{r['runs']}, worst h_true_min {r['h_true_min']:.4f}" for r in rows if r['mismatch'] or r['gust']]
+    model_error = {estimator: '; '.join(f"{r['mismatch']:.0%} mismatch, {r['gust']} m/s^2 gusts: {r['collisions']} "
+                                        f"collisions in {r['runs']}, worst h_true_min {r['h_true_min']:.4f}"
+                                        for r in rows if (r['mismatch'] or r['gust']) and r['estimator'] == estimator)
+                   for estimator in ('predict', 'learn')}
     lines = [f'Collisions, every band of noise and delay (the estimator off included): {collisions}.',
              f'Noise-free, delay-free runs with h_true_min < 0: {negative} of {len(noise_free)}.',
              f"{COMPARED[0]} / {round(COMPARED[1] * 1e3)} ms band, worst h_true_min: off {compared['off']:.4f}, "
              f"predict {compared['predict']:.4f}, observer {compared['observer']:.4f}: {closer}.",
-             'Model error, measured, not gated (no margin for it yet): ' + '; '.join(model_error) + '.']
-    return collisions == 0 and negative == 0 and ratio >= 5.0, lines
+             f"Model error, the unmodelled acceleration learnt (disturbance_observer 0.3 s): {model_error['learn']}.",
+             f"Model error, the filter that believes its model (measured, not gated): {model_error['predict']}."]
+    learnt_collisions = sum(r['collisions'] for r in learnt)
+    return collisions == 0 and learnt_collisions == 0 and bool(learnt) and negative == 0 and ratio >= 5.0, lines
 
 
 def main():
-    args = campaign_arguments(__doc__)
-    todo = jobs(args.seeds / 20.0)
+    args = campaign_arguments(__doc__, lambda parser: parser.add_argument(
+        '--estimators', nargs='+', choices=sorted(ESTIMATORS), help="fly only these estimators' bands"))
+    todo = jobs(args.seeds / 20.0, args.estimators)
     runs = fly_all(one_run, todo, args.jobs, lambda r: f"noise {r['noise']} delay {r['delay']} {r['estimator']} "
                    f"mismatch {r['mismatch']} gust {r['gust']} seed {r['seed']} {r['dims']}D {r['nominal']}: "
                    f"goal={r['reached_goal']} collided={r['collided']} h_true_min={r['h_true_min']}")
+    if args.estimators:
+        with open(os.path.join(args.out, 'campaign.json')) as fh:
+            runs += [r for r in json.load(fh)['runs'] if r['estimator'] not in args.estimators]
     rows = band_rows(runs)
     ok, lines = verdict(rows, runs)
     text = '\n'.join([f'Produced by `make campaign` ({len(runs)} runs, longest flight {DURATION:.0f} s; random maps '

@@ -131,12 +131,15 @@ def write_table(out, name, text, data, indent=1):
     print(text)
 
 
-def campaign_arguments(doc):
-    """--seeds, --out and --jobs of a seeded campaign (this one and scripts/navigation.py)."""
+def campaign_arguments(doc, more=None):
+    """--seeds, --out and --jobs of a seeded campaign (this one and scripts/navigation.py); more(parser) adds a
+    campaign's own."""
     parser = argparse.ArgumentParser(description=doc.splitlines()[0])
     parser.add_argument('--seeds', type=int, default=20)
     parser.add_argument('--out', default=os.path.join(ROOT, 'docs/results'))
     parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1)
+    if more is not None:
+        more(parser)
     return parser.parse_args()
 
 

@@ -14,12 +14,13 @@ side (relative to the ellipsoid's extent):
   box, the decrease being linear in u) and the LQR law's there, u_eq - R^-1 g' P x clipped to the box, and
   for each a sound upper bound of the decrease over the box (interval arithmetic on the model's own f_box
   and g_box, interval.py), at or below -beta V;
-- for a model with a constant g and its drift split into an exact linear part and a remainder
+- for a model whose closed loop under a linear law splits into an exact linear part and a remainder
   (Model.linear_split), where the LQR law u_eq - K x stays inside the input box over the whole box, the
   closed loop itself: dV/dt + beta V = -0.5 x'Wx + (P x)'r(x) with W = -(P (A - G K) + (A - G K)'P) - beta P
-  positive semi-definite, the concave quadratic bounded by its tangent plane (or by lambda_min(W) |x|^2)
-  and the remainder r by interval arithmetic.  Where the law is unsaturated this costs a few boxes, not the
-  (1/size)^n that bounds first order in the box's size need near the surface where the best corner flips.
+  (G = g(0)) positive semi-definite, the concave quadratic bounded by its tangent plane (or by
+  lambda_min(W) |x|^2) and the remainder r, second order in x, by interval arithmetic.  Where the law is
+  unsaturated this costs a few boxes, not the (1/size)^n that bounds first order in the box's size need near
+  the surface where the best corner flips.
 
 The core: for a model whose f is linear in x and g constant (velocity_setpoint, tello_translational, the
 uav10's vertical axis), the shell implies the core (at s x, 0 < s < 1, the input u_eq + s (u - u_eq) is in the
@@ -81,6 +82,8 @@ class _Block:
             A, self.remainder_box = model.linear_split
             G = model.g(np.zeros(model.n))[np.ix_(self.S, self.I)]
             K = self.R_inv @ G.T @ self.P                     # the law's gain, u = u_eq - K x
+            self.K_full = np.zeros((model.m, model.n))
+            self.K_full[np.ix_(self.I, self.S)] = K
             closed = A[np.ix_(self.S, self.S)] - G @ K
             W = -(self.P @ closed + closed.T @ self.P) - beta * self.P
             lam = np.linalg.eigvalsh(W)[0]
@@ -101,7 +104,7 @@ class _Block:
         if lam > 0:
             nearest = np.maximum(np.abs(c) - half, 0.0)                # |x| >= |nearest| on the box
             quadratic = min(quadratic, -0.5 * lam * nearest @ nearest)
-        rlo, rhi = self.remainder_box(self.full(c - half), self.full(c + half))
+        rlo, rhi = self.remainder_box(self.full(c - half), self.full(c + half), self.K_full)
         gradlo, gradhi = interval.linear(self.P, c - half, c + half)
         with np.errstate(invalid='ignore'):
             rest = float(interval.times(gradlo, gradhi, rlo[self.S], rhi[self.S])[1].sum())

@@ -52,9 +52,11 @@ def lqr_gain(model, P, R=None) -> np.ndarray:
     return np.linalg.solve(R, B.T @ P)
 
 
-def lqr_law(model, K, x, q) -> np.ndarray:
-    """The LQR law toward hover at position q, u = u_eq - K (x - x_eq(q)), clipped to the input box."""
-    return np.clip(model.u_eq - K @ (x - model.equilibrium(q)), model.u_min, model.u_max)
+def lqr_law(model, K, x, q, u_eq=None) -> np.ndarray:
+    """The LQR law toward hover at position q, u = u_eq - K (x - x_eq(q)), clipped to the input box (u_eq: the
+    hover input, default the model's)."""
+    u_eq = model.u_eq if u_eq is None else u_eq
+    return np.clip(u_eq - K @ (x - model.equilibrium(q)), model.u_min, model.u_max)
 
 
 def schur_complement(P, T) -> np.ndarray:

@@ -1,13 +1,16 @@
 """The state the filter acts on: a measurement `stamp` old, predicted to now with the model and the inputs
 the filter sent (delay compensation), optionally blended with the model's prediction of it (a fixed-gain
 observer against white measurement noise), and how far off that estimate may be, from the innovations
-(measurement - prediction).  docs/safety.md gives the argument.
+(measurement - prediction); optionally, an estimate of the unmodelled acceleration from the velocity
+innovations (a disturbance observer), which the prediction and the filter's model then include.
+docs/safety.md gives the argument.
 """
 import itertools
 from collections import deque
 
 import numpy as np
 
+from .model_error import velocity_rows
 from .sim import rk4_step
 
 SENT_INPUTS = 100        # inputs kept (1 s at 10 ms): an older state is stale for the nodes anyway
@@ -18,23 +21,29 @@ INNOVATION_MEMORY = 0.01 # weight of a new innovation in the running mean of the
 class StateEstimator:
     """compensate_delay: predict from the stamp to now; measurement_weight w in (0, 1]: the estimate at a
     new stamp is prediction + w (measurement - prediction), so w = 1 takes the measurement as it is;
-    track_error: keep the running mean of the squared innovations for error_variance()."""
+    track_error: keep the running mean of the squared innovations for error_variance(); disturbance_time tau
+    (s, 0: off): learn the unmodelled acceleration d, entering the velocity states, with that time constant
+    (disturbance: None when off, else the (n,) term the model's x' = f(x) + g(x) u lacks)."""
 
-    def __init__(self, model, compensate_delay=True, measurement_weight=1.0, track_error=False):
+    def __init__(self, model, compensate_delay=True, measurement_weight=1.0, track_error=False, disturbance_time=0.0):
         if not 0.0 < measurement_weight <= 1.0:
             raise ValueError(f'measurement_weight must be in (0, 1], got {measurement_weight!r}')
+        if not 0.0 <= disturbance_time < float('inf'):
+            raise ValueError(f'disturbance_time must be a non-negative time (s), got {disturbance_time!r}')
         self.model = model
         self.compensate_delay = bool(compensate_delay)
         self.weight = float(measurement_weight)
         self.track_error = bool(track_error)
-        self._innovation_sq = np.zeros(model.n)
-        self._sent = deque(maxlen=SENT_INPUTS)       # (t, u): u was held from t on
-        self._estimate = None                         # (stamp, x) of the last measurement's estimate
+        self.disturbance_time = float(disturbance_time)
+        self._velocity_rows = velocity_rows(model)
+        self.reset()
 
     def reset(self):
-        self._sent.clear()
-        self._estimate = None
+        self._sent = deque(maxlen=SENT_INPUTS)       # (t, u): u was held from t on
+        self._estimate = None                         # (stamp, x) of the last measurement's estimate
         self._innovation_sq = np.zeros(self.model.n)
+        self._measured = None                         # (stamp, x) of the last measurement, as it came
+        self.disturbance = np.zeros(self.model.n) if self.disturbance_time > 0 else None
 
     def error_variance(self):
         """Per state component, the variance of the estimate's error under white measurement noise of the
@@ -48,8 +57,11 @@ class StateEstimator:
             self.reset()                              # time went back (a reset clock): the record is void
         self._sent.append((t, np.array(u, float)))
 
-    def state(self, x, stamp, t):
-        """The state to act on at t, from measurement x taken at `stamp` <= t."""
+    def state(self, x, stamp, t, learn=True):
+        """The state to act on at t, from measurement x taken at `stamp` <= t (learn: False when the stamp is only
+        a guess, so the disturbance observer does not take a repeated measurement for a new one)."""
+        if self.disturbance is not None and learn:
+            self._learn_disturbance(x, stamp)
         if self.weight < 1.0 or self.track_error:
             x = self._blend(x, stamp)
         if self.compensate_delay and stamp < t:
@@ -69,6 +81,21 @@ class StateEstimator:
         self._estimate = (stamp, x)
         return x
 
+    def _learn_disturbance(self, x, stamp):
+        """From one measurement to the next, dt apart, the velocity the prediction (with the estimate d^) missed is
+        (d - d^) dt to first order: d^ moves by dt / tau of the way to d, a first-order lag with time constant tau
+        that holds a constant d exactly; measurements further apart than ESTIMATE_GAP restart the pair."""
+        if self._measured is not None:
+            last_stamp, last = self._measured
+            if stamp == last_stamp:
+                return                                # the same measurement again: learnt from already
+            dt = stamp - last_stamp
+            if 0.0 < dt <= ESTIMATE_GAP:
+                rows = self._velocity_rows
+                missed = x[rows] - self.predict(last, last_stamp, stamp)[rows]
+                self.disturbance[rows] += min(1.0, dt / self.disturbance_time) * missed / dt
+        self._measured = (stamp, np.array(x, float))
+
     def predict(self, x, t0, t1):
         """The model's state at t1 from x at t0 < t1 under the inputs recorded in between (RK4, one step
         per input held; before the first recorded input, the equilibrium input)."""
@@ -80,6 +107,6 @@ class StateEstimator:
         for t_sent, u_sent in itertools.islice(sent, i + 1, None):
             if t_sent >= t1:
                 break
-            x = rk4_step(self.model, x, u, t_sent - start)
+            x = rk4_step(self.model, x, u, t_sent - start, self.disturbance)
             u, start = u_sent, t_sent
-        return rk4_step(self.model, x, u, t1 - start) if t1 > start else x
+        return rk4_step(self.model, x, u, t1 - start, self.disturbance) if t1 > start else x

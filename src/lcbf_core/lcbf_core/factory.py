@@ -65,7 +65,7 @@ def make_filter(config, world, clf_of_model=None):
                              enforce_over_hold=f['enforce_over_hold'], compensate_delay=f['compensate_delay'],
                              measurement_weight=f['measurement_weight'], noise_margin=f['noise_margin'],
                              moving_horizon=f['moving_horizon'], step_budget=f['step_budget'],
-                             disturbance_bound=f['disturbance_bound'])
+                             disturbance_bound=f['disturbance_bound'], disturbance_observer=f['disturbance_observer'])
 
 
 def make_planner(config, world, seed=None):

@@ -19,7 +19,7 @@ from .dcache import DCache
 from .estimator import StateEstimator
 from .lattice import Lattice
 from .lead import Lead
-from .model_error import disturbance
+from .model_error import velocity_rows
 from .moving import MovingMargin
 from .qp import make_solver
 from .sim import rk4_step
@@ -76,15 +76,18 @@ class LyapunovCBFFilter:
     they go in this time (docs/moving.md).  disturbance_bound A (m/s^2): the condition holds under any
     unmodelled acceleration of norm up to A, input-to-state safe: (18) is tightened by A |dV/dv| (v the
     velocity states, Cauchy-Schwarz) and the hold by the drift that acceleration makes over the period
-    (docs/safety.md).  step_budget (ms, 0: none): a switch spends about this long at most
-    computing D(q) of points not cached (the lowest V(x - Tq) first); the others wait for later steps, and
-    meanwhile cannot be chosen, while the active q_j, whose h_j stays a valid CBF, is kept (docs/speed.md).
+    (docs/safety.md).  disturbance_observer tau (s, 0: off): the unmodelled acceleration is learnt from the
+    state measurements with time constant tau (StateEstimator) and added to the model's f in (18), the hold
+    and the delay prediction; disturbance_bound then bounds what it has not learnt.  step_budget (ms, 0:
+    none): a switch spends about this long at most computing D(q) of points not cached (the lowest V(x - Tq)
+    first); the others wait for later steps, and meanwhile cannot be chosen, while the active q_j, whose h_j
+    stays a valid CBF, is kept (docs/speed.md).
     """
 
     def __init__(self, model, P, world, b=1.5, dq=0.2, robot_radius=0.2, gamma=1.0, eps=1e-3,
                  switch_period=0.01, dt_min=1e-3, qp_solver='closed_form', R=None, enforce_over_hold=True,
                  compensate_delay=True, measurement_weight=1.0, noise_margin=0.0, moving_horizon=0.6,
-                 step_budget=0.0, disturbance_bound=0.0):
+                 step_budget=0.0, disturbance_bound=0.0, disturbance_observer=0.0):
         self.model = model
         self.b = positive('b', b)
         self.dq = positive('dq', dq)
@@ -103,10 +106,11 @@ class LyapunovCBFFilter:
         self.enforce_over_hold = bool(enforce_over_hold)
         self.noise_margin = non_negative('noise_margin', noise_margin)
         self.disturbance_bound = non_negative('disturbance_bound', disturbance_bound)
-        self.velocity_rows = np.flatnonzero(disturbance(model, np.ones(model.k)))     # where an acceleration enters
+        self.velocity_rows = velocity_rows(model)                # where an acceleration enters
         self.position_rows = list(model.position_index)
         self.step_budget = non_negative('step_budget', step_budget) * 1e-3          # s
-        self.estimator = StateEstimator(model, compensate_delay, measurement_weight, track_error=noise_margin > 0)
+        self.estimator = StateEstimator(model, compensate_delay, measurement_weight, track_error=noise_margin > 0,
+                                        disturbance_time=non_negative('disturbance_observer', disturbance_observer))
         P = np.asarray(P, dtype=float)
         if P.shape != (model.n, model.n):
             raise ValueError(f'P must be ({model.n}, {model.n}) for model {model.name}, got shape {P.shape}')
@@ -202,16 +206,17 @@ class LyapunovCBFFilter:
     def step(self, t, x, u_nom, stamp=None) -> FilterOutput:
         """Safe input for state x (n,) and nominal u_nom (m,) at time t (s). Never raises on numbers.
 
-        stamp: the time x was measured (s, default t); the filter acts on self.estimator.state(x, stamp, t)."""
+        stamp: the time x was measured (s, default t: then the disturbance observer learns nothing from x); the
+        filter acts on self.estimator.state(x, stamp, t)."""
         x = np.asarray(x, dtype=float).reshape(self.model.n)
         u_nom = np.asarray(u_nom, dtype=float).reshape(self.model.m)
-        stamp = t if stamp is None else stamp
+        learn, stamp = stamp is not None, t if stamp is None else stamp
         self._last_state = None
         if not (np.isfinite(x).all() and np.isfinite(u_nom).all() and math.isfinite(t) and math.isfinite(stamp)):
             out = self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, False, math.nan)
         else:
             with np.errstate(all='ignore'):
-                out = self._step(t, self.estimator.state(x, min(stamp, t), t), u_nom)
+                out = self._step(t, self.estimator.state(x, min(stamp, t), t, learn), u_nom)
             if not np.isfinite(out.u).all():
                 out = self._output(self.model.u_eq.copy(), math.nan, INVALID_INPUT, out.switched, math.nan)
                 self._last_state = None
@@ -253,7 +258,8 @@ class LyapunovCBFFilter:
             if self.noise_margin else 0.0
         grad = (float(np.linalg.norm(Py[self.velocity_rows])), float(np.linalg.norm(Py[self.position_rows]))) \
             if self.disturbance_bound else (0.0, 0.0)
-        return self.lattice.V_at(x, q), float(Py @ self.model.f(x)), -(Py @ self.model.g(x)), noise, grad
+        drift = self.model.f(x) if self.estimator.disturbance is None else self.model.f(x) + self.estimator.disturbance
+        return self.lattice.V_at(x, q), float(Py @ drift), -(Py @ self.model.g(x)), noise, grad
 
     def _enforce(self, x, q, D, D_rate, D_next, clf_at_x, solve):
         """(u, (18)'s residual, status) of (18) for h = D - V(x - Tq) (10) with dD/dt = D_rate, and of the hold with
@@ -276,7 +282,7 @@ class LyapunovCBFFilter:
         if status == HOLD_LIMITED:
             if D_rate != 0.0:
                 return None
-            u = clf.lqr_law(self.model, self.K_lqr, x, q)
+            u = self._lqr_law(x, q)
         return u, float(a @ u + Lf + self.gamma * h), status               # (18)'s own residual
 
     def _hold(self, x, q, h, margin, drift, solve, a, beta, u, D_next):
@@ -290,7 +296,8 @@ class LyapunovCBFFilter:
         D = D_next() - margin
         target = (1.0 - self.gamma * dt) * (h - margin)
         for tries in range(HOLD_ITERATIONS + 1):
-            deficit = target - (D - drift - self.lattice.V_at(rk4_step(self.model, x, u, dt), q))
+            held = rk4_step(self.model, x, u, dt, self.estimator.disturbance)
+            deficit = target - (D - drift - self.lattice.V_at(held, q))
             if deficit <= 0.0:
                 return u, OK
             if tries == HOLD_ITERATIONS:
@@ -396,12 +403,22 @@ class LyapunovCBFFilter:
                               self.cache.upper(lo, hi) - values - h_found, lo, hi)
         return found
 
+    def _lqr_law(self, x, q):
+        """clf.lqr_law toward q, about the hover input that also cancels the learnt disturbance d^ where the
+        inputs reach the velocity states (least squares: the uav10's thrust, the planar rotors' sum) when the
+        disturbance observer is on: about the model's own, the law sinks under a thrust it lacks."""
+        d = self.estimator.disturbance
+        if d is None:
+            return clf.lqr_law(self.model, self.K_lqr, x, q)
+        G = self.model.g(x)[self.velocity_rows]
+        return clf.lqr_law(self.model, self.K_lqr, x, q, self.model.u_eq - np.linalg.pinv(G) @ d[self.velocity_rows])
+
     def _fallback(self, x, t, status, switched):
         """The CLF's own LQR law toward the active q (or the lattice point nearest the state), clipped."""
         if self.active is None:
             self.active = np.rint(self.lattice.H_inv @ (self.lattice.TtP @ x) / self.dq).astype(int)
         q = self.active * self.dq
-        u = clf.lqr_law(self.model, self.K_lqr, x, q)
+        u = self._lqr_law(x, q)
         h = self._active_D(t)[0] - self.lattice.V_at(x, q)
         return self._output(u, h, status, switched, math.nan)
 

@@ -39,11 +39,16 @@ class Gust:
         return self.value
 
 
+def velocity_rows(model):
+    """The state indices where an acceleration enters: each position's velocity state, the state after the
+    position in every shipped model (p' = v)."""
+    return [i + 1 for i in model.position_index]
+
+
 def disturbance(model, acceleration):
-    """The state derivative (n,) of an acceleration (k,): it enters each position's velocity state, the state
-    after the position in every shipped model (p' = v)."""
+    """The state derivative (n,) of an acceleration (k,) (velocity_rows)."""
     d = np.zeros(model.n)
-    d[[i + 1 for i in model.position_index]] = acceleration
+    d[velocity_rows(model)] = acceleration
     return d
 
 

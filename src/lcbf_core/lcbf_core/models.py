@@ -42,9 +42,10 @@ class Model:
     (certify.py); optional: without them no collision can be proven unavoidable and no b certified.
     blocks: ((state indices, input indices), ...), subsystems whose drift and input rows depend only on their
     own states and inputs (the uav10's three axes, say); empty: one block, the whole model.
-    linear_split: (A, remainder_box) for a model with a constant g: f(x) = f(0) + A x + r(x) with A exact and
-    remainder_box(lo, hi) an enclosure of r over the box; it lets the certificate of b prove the LQR law's
-    region at once (certify.py); optional.
+    linear_split: (A, remainder_box): A the exact Jacobian of f + g u_eq at hover and remainder_box(lo, hi, K) an
+    enclosure over the box of r(x) = f(x) + g(x) (u_eq - K x) - (A - g(0) K) x, the closed loop of a linear law
+    u = u_eq - K x less its linearisation (for a constant g, f(x) - f(0) - A x, K aside); it lets the
+    certificate of b prove the LQR law's region at once (certify.py); optional.
     """
 
     name: str
@@ -135,6 +136,24 @@ def planar_two_rotor(gravity=2.0, thrust_max=2.0) -> Model:
         glo[5], ghi[5] = [1.0, -1.0], [1.0, -1.0]
         return glo, ghi
 
+    A = np.zeros((6, 6))                   # d(f + g u_eq)/dx at hover: the thrust u_eq sum = gravity tilts with theta
+    A[[0, 1, 2, 4], [1, 4, 3, 5]] = [1.0, gravity, 1.0, 1.0]
+
+    def remainder_box(lo, hi, K):
+        """Under u = u_eq + d, d = -K x, the thrust is gravity + S with S = d1 + d2, and f + g u less
+        (A - g(0) K) x leaves gravity (sin th - th) + sin th S in vx' and (cos th - 1)(gravity + S) in vy'
+        (sin th - th decreases)."""
+        th_lo, th_hi = lo[4], hi[4]
+        S_lo, S_hi = interval.linear(-(K[0] + K[1])[None, :], lo, hi)
+        s_lo, s_hi = interval.sin(th_lo, th_hi)
+        c_lo, c_hi = interval.cos(th_lo, th_hi)
+        p_lo, p_hi = interval.times(s_lo, s_hi, S_lo[0], S_hi[0])
+        q_lo, q_hi = interval.times(c_lo - 1.0, c_hi - 1.0, gravity + S_lo[0], gravity + S_hi[0])
+        rlo, rhi = np.zeros(6), np.zeros(6)
+        rlo[1], rhi[1] = gravity * (np.sin(th_hi) - th_hi) + p_lo, gravity * (np.sin(th_lo) - th_lo) + p_hi
+        rlo[3], rhi[3] = q_lo, q_hi
+        return rlo, rhi
+
     top = float(thrust_max)
     table = {(0, 1): [top, 0.0], (0, -1): [0.0, top], (1, 1): [top, top], (1, -1): [0.0, 0.0]}   # (21)
 
@@ -159,6 +178,7 @@ def planar_two_rotor(gravity=2.0, thrust_max=2.0) -> Model:
         u_min=np.zeros(2), u_max=np.full(2, float(thrust_max)),
         u_eq=np.full(2, gravity / 2.0),
         bang_bang=bang_bang, body=body, state=state, f_box=f_box, g_box=g_box,
+        linear_split=(A, remainder_box),
         params={'gravity': gravity, 'thrust_max': thrust_max},
     )
 
@@ -203,8 +223,9 @@ def uav10(k0=10.0, k1=8.0, n0=10.0, kT=0.91, gravity=9.81, tilt_max_deg=10.0) ->
     A = linear_part.copy()
     A[[1, 5], [2, 6]] = gravity
 
-    def remainder_box(lo, hi):
-        """f(x) - f(0) - A x = gravity (tan th - th) in the two velocity rows; tan th - th increases."""
+    def remainder_box(lo, hi, K):
+        """f(x) - f(0) - A x (g is constant) = gravity (tan th - th) in the two velocity rows; tan th - th
+        increases."""
         rlo, rhi = np.zeros(10), np.zeros(10)
         tlo, thi = interval.tan(lo[[2, 6]], hi[[2, 6]])
         rlo[[1, 5]], rhi[[1, 5]] = gravity * (tlo - lo[[2, 6]]), gravity * (thi - hi[[2, 6]])
@@ -302,7 +323,7 @@ def _velocity_tracking(name, gains, taus, u_max, params, velocity_commands=False
         u_eq=np.zeros(3),
         bang_bang=bang_bang, body=body, state=state, f_box=f_box, g_box=g_box,
         blocks=(((0, 1), (0,)), ((2, 3), (1,)), ((4, 5), (2,))),
-        linear_split=(drift, lambda lo, hi: (np.zeros(6), np.zeros(6))),      # f is linear
+        linear_split=(drift, lambda lo, hi, K: (np.zeros(6), np.zeros(6))),      # f is linear, g constant
         params=params,
         velocity_commands=velocity_commands,
     )

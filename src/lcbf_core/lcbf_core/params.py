@@ -142,6 +142,9 @@ SECTIONS = {
         Param('disturbance_bound', 0.0, 'unmodelled acceleration (m/s^2, a norm) the CBF condition is robust to: '
               "(18) tightened by it times |dV/dv|, the hold by its drift; set it from the model's fit residual "
               '(scripts/fit_tello.py); 0: off (docs/safety.md)', 0.0, 50.0, read_only=True),
+        Param('disturbance_observer', 0.0, 'time constant (s) of an estimate of the unmodelled acceleration from the '
+              "state measurements, added to the model's drift; disturbance_bound then bounds what it has not learnt; "
+              '0: off (docs/safety.md)', 0.0, 100.0, read_only=True),
         Param('moving_horizon', 0.6, 'moving cubes are inflated by how far they go in this time (s), a buffer for '
               'the steps where no input meets the condition with dD/dt (docs/moving.md)', 0.0, 10.0, read_only=True),
         BODIES,

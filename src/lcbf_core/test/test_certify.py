@@ -67,19 +67,21 @@ def test_a_models_blocks_are_independent_subsystems(name):
 
 @pytest.mark.parametrize('name', [n for n in models.names() if models.get(n).linear_split is not None])
 def test_the_linear_split_is_the_drift_and_the_law_bound_holds_at_every_sampled_state(name):
-    """f(x) = f(0) + A x + r(x) with r in remainder_box at sampled states, A the Jacobian at hover; and where
-    the LQR law stays in the input box over a box, dV/dt + beta V under it is below law_bound at 300 states."""
+    """Under a linear law u = u_eq - K x (K random), f(x) + g(x) u = (A - g(0) K) x + r(x) with r in remainder_box
+    at sampled states, A the Jacobian at hover; and where the LQR law stays in the input box over a box,
+    dV/dt + beta V under it is below law_bound at 300 states."""
     model = models.get(name)
     A, remainder_box = model.linear_split
     assert np.allclose(A, model.linearize()[0], atol=1e-6)
     P = clf.lqr(model)
     rng = np.random.default_rng(3)
-    f0, proven = model.f(np.zeros(model.n)), 0
+    G0, proven = model.g(np.zeros(model.n)), 0
     for _ in range(40):
         c, half = rng.normal(0.0, 0.3, model.n), rng.uniform(0.01, 0.3, model.n)
+        K = rng.normal(0.0, 1.0, (model.m, model.n))
         X = rng.uniform(c - half, c + half, (300, model.n))
-        rlo, rhi = remainder_box(c - half, c + half)
-        r = np.array([model.f(x) - f0 - A @ x for x in X])
+        rlo, rhi = remainder_box(c - half, c + half, K)
+        r = np.array([model.dynamics(x, model.u_eq - K @ x) - (A - G0 @ K) @ x for x in X])
         assert np.all(r >= rlo - 1e-12) and np.all(r <= rhi + 1e-12)
     for states, inputs in certify.blocks(model, P):
         block = certify._Block(model, P, states, inputs, np.eye(model.m))

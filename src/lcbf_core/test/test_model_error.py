@@ -101,3 +101,84 @@ def test_the_disturbance_bound_keeps_the_condition_under_every_acceleration_with
             worst[bound].append(rate + min(kicks))
     assert len(worst[A]) >= 20 and min(worst[A]) >= -1e-9
     assert min(worst[0.0]) < 0
+
+
+@pytest.mark.parametrize('name', models.names())
+def test_the_disturbance_observer_learns_a_constant_acceleration_and_nothing_from_an_exact_model(name):
+    """Measurements of a plant pushed by a constant acceleration d (fine RK4 at 1 ms, random inputs held 10 ms):
+    after 10 time constants the estimate is d to 0.5%; a plant that is the model leaves it at zero."""
+    from lcbf_core.estimator import StateEstimator
+    from lcbf_core.sim import rk4_step
+    model = models.get(name)
+    rng = np.random.default_rng(4)
+    for push in (rng.uniform(-1.0, 1.0, model.k), np.zeros(model.k)):
+        d = disturbance(model, push)
+        estimator = StateEstimator(model, disturbance_time=0.3)
+        x = model.equilibrium(np.ones(model.k))
+        for step in range(300):
+            t = 0.01 * step
+            estimator.state(x, t, t)
+            u = np.clip(model.u_eq + rng.normal(0.0, 0.02, model.m) * (model.u_max - model.u_min),
+                        model.u_min, model.u_max)
+            estimator.record(t, u)
+            for _ in range(10):
+                x = rk4_step(model, x, u, 1e-3, d)
+        learnt = estimator.disturbance[[i + 1 for i in model.position_index]]
+        assert np.allclose(learnt, push, atol=5e-3 * max(1.0, np.abs(push).max()))
+        assert np.count_nonzero(estimator.disturbance) <= model.k       # the velocity states only
+
+
+@pytest.mark.parametrize('name', ['uav10', 'planar_two_rotor'])
+def test_the_fallback_law_cancels_the_learnt_disturbance_where_the_inputs_reach_it(name):
+    """With d^ pushing down, the LQR fallback about the hover input adds what cancels it: g(x) times the change
+    equals -d^ in the velocity rows the inputs reach (the thrust's)."""
+    from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
+    model = models.get(name)
+    filt = LyapunovCBFFilter(model, clf.lqr(model), CubeWorld([[9.0] * model.k], [1.0]), disturbance_observer=0.3)
+    x, q = model.equilibrium(np.zeros(model.k)), np.zeros(model.k)
+    plain = filt._lqr_law(x, q)
+    push = np.zeros(model.k)
+    push[-1] = -0.3 * model.params['gravity']
+    filt.estimator.disturbance[:] = disturbance(model, push)
+    change = filt._lqr_law(x, q) - plain
+    assert np.allclose(model.g(x) @ change, -disturbance(model, push), atol=1e-9)
+
+
+def test_the_disturbance_observer_keeps_h_true_non_negative_over_a_robot_short_of_thrust():
+    """A uav10 whose thrust constant is 20% short hovers 0.8 m above a cube, its nominal the model's hover: the
+    filter alone lets h_true settle below zero (its (18) believes the hover input holds the robot up); with the
+    disturbance observer (time constant 0.1 s: it learns the push before the robot has sunk to the cube) h_true
+    stays >= 0 at every 1 ms integration step."""
+    from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
+    from lcbf_core.sim import rk4_step
+    model = models.uav10()
+    plant = models.uav10(kT=0.8 * model.params['kT'])
+    world = CubeWorld([[0.0, 0.0, -1.5]], [2.0])
+    lowest = {}
+    for tau in (0.0, 0.1):
+        filt = LyapunovCBFFilter(model, clf.lqr(model), world, disturbance_observer=tau)
+        x, h_true = model.equilibrium([0.0, 0.0, 0.5]), []
+        for step in range(400):
+            t = 0.01 * step
+            u = filt.step(t, x, model.u_eq, stamp=t).u
+            for i in range(10):
+                x = rk4_step(plant, x, u, 1e-3)
+                h_true.append(filt.active_h(x, t + 1e-3 * (i + 1)))
+        lowest[tau] = min(h_true)
+    assert lowest[0.0] < -0.01 and lowest[0.1] >= 0.0, lowest
+
+
+def test_the_disturbance_observer_learns_only_from_stamped_measurements():
+    """A step without a stamp (its state's time unknown: the node's odom on another clock) teaches it nothing:
+    the same measurement sent twice would read as a robot that stopped against the model's prediction."""
+    from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
+    model = models.uav10()
+    filt = LyapunovCBFFilter(model, clf.lqr(model), CubeWorld([[9.0, 9.0, 9.0]], [1.0]), disturbance_observer=0.1)
+    x = model.equilibrium([0.0, 0.0, 0.0])
+    x[2] = 0.1                               # tilted: the model predicts vx grows
+    for step in range(10):
+        filt.step(0.01 * step, x, model.u_eq)
+    assert not filt.estimator.disturbance.any()
+    for step in range(10, 20):
+        filt.step(0.01 * step, x, model.u_eq, stamp=0.01 * step)
+    assert filt.estimator.disturbance[1] < 0         # stamped, the same state again is a robot held back

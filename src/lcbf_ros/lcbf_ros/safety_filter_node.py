@@ -244,8 +244,16 @@ class SafetyFilterNode(Node):
         self.state_pub.publish(state)
         h = state.position[0]
         self.diag.report(level, message, lambda: {'status': status, 'h': h, 'state_age_s': state_age_s,
-                                                  'timer_jitter_p99_ms': self.timer_jitter_p99_ms()},
+                                                  'timer_jitter_p99_ms': self.timer_jitter_p99_ms(),
+                                                  **self.learnt_disturbance()},
                          now=self.clock_now)
+
+    def learnt_disturbance(self):
+        """{'disturbance_mps2': the acceleration the disturbance observer learnt, ENU [x, y, z]}, or {} when off."""
+        d = None if self.filter is None else self.filter.estimator.disturbance
+        if d is None:
+            return {}
+        return {'disturbance_mps2': [round(float(a), 4) for a in to_enu(self.model.k, d[self.filter.velocity_rows])[0]]}
 
     def publish_body(self):
         """This robot's body on bodies_topic, from the newest state while it is fresh."""
