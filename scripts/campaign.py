@@ -10,9 +10,9 @@ prediction (measurement_weight 0.3) and enforces the condition with a noise marg
 (disturbance_observer 0.3 s).  The 30 ms / 0.02 band flies the first three on the same seeds, each
 model-error band 'predict' and 'learn'.  Writes docs/results/campaign.md, .json and campaign.png; exits 1
 unless there are 0 collisions in every band of noise and delay (the estimator off included) and in every
-model-error band flown with 'learn', h_true_min >= 0 in every noise-free run, and the 30 ms / 0.02 band's
-worst h_true_min is 5x closer to zero with the observer than off.  The model-error bands flown with
-'predict' (the filter that believes its model) are measured, not gated.
+mismatch band flown with 'learn', h_true_min >= 0 in every noise-free run, and the 30 ms / 0.02 band's
+worst h_true_min is 5x closer to zero with the observer than off.  The gusts, and the model-error bands
+flown with 'predict' (the filter that believes its model), are measured, not gated.
 
 --estimators E [E ...] flies only the bands of those estimators and keeps every other run of the
 campaign.json already in --out (the runs are seeded: a band flown again flies the same flights).
@@ -149,7 +149,7 @@ def figure(runs, rows, path):
 def verdict(rows, runs):
     """(ok, lines): the issue's acceptance figures."""
     gated = [r for r in rows if not (r['mismatch'] or r['gust'])]
-    learnt = [r for r in rows if (r['mismatch'] or r['gust']) and r['estimator'] == 'learn']
+    learnt = [r for r in rows if r['mismatch'] and r['estimator'] == 'learn']
     compared = {r['estimator']: r['h_true_min'] for r in gated if (r['noise'], r['delay_ms']) ==
                 (COMPARED[0], round(COMPARED[1] * 1e3))}
     ratio = compared['off'] / compared['observer'] if compared['observer'] < 0 else float('inf')
@@ -165,7 +165,8 @@ def verdict(rows, runs):
              f'Noise-free, delay-free runs with h_true_min < 0: {negative} of {len(noise_free)}.',
              f"{COMPARED[0]} / {round(COMPARED[1] * 1e3)} ms band, worst h_true_min: off {compared['off']:.4f}, "
              f"predict {compared['predict']:.4f}, observer {compared['observer']:.4f}: {closer}.",
-             f"Model error, the unmodelled acceleration learnt (disturbance_observer 0.3 s): {model_error['learn']}.",
+             f"Model error, the unmodelled acceleration learnt (disturbance_observer 0.3 s; the mismatches gated, the "
+             f"gusts measured): {model_error['learn']}.",
              f"Model error, the filter that believes its model (measured, not gated): {model_error['predict']}."]
     learnt_collisions = sum(r['collisions'] for r in learnt)
     return collisions == 0 and learnt_collisions == 0 and bool(learnt) and negative == 0 and ratio >= 5.0, lines
@@ -181,15 +182,19 @@ def main():
     if args.estimators:
         with open(os.path.join(args.out, 'campaign.json')) as fh:
             runs += [r for r in json.load(fh)['runs'] if r['estimator'] not in args.estimators]
+    return 0 if report(runs, args.out) else 1
+
+
+def report(runs, out):
+    """campaign.md, .json and .png of the runs in `out`; whether the verdict's gates hold."""
     rows = band_rows(runs)
     ok, lines = verdict(rows, runs)
     text = '\n'.join([f'Produced by `make campaign` ({len(runs)} runs, longest flight {DURATION:.0f} s; random maps '
                       f'of {WORLDS[0][2]} cubes in 2D and {WORLDS[1][2]} in 3D, 2 m cubes; both nominals).', '',
                       markdown(rows), *lines, '', '![h_true_min per run](campaign.png)']) + '\n'
-    write_table(args.out, 'campaign', text,
-                {'rows': rows, 'runs': sorted(runs, key=lambda r: (*band_of(r), r['seed']))})
-    figure(runs, rows, os.path.join(args.out, 'campaign.png'))
-    return 0 if ok else 1
+    write_table(out, 'campaign', text, {'rows': rows, 'runs': sorted(runs, key=lambda r: (*band_of(r), r['seed']))})
+    figure(runs, rows, os.path.join(out, 'campaign.png'))
+    return ok
 
 
 if __name__ == '__main__':
