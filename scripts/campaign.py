@@ -126,7 +126,7 @@ def markdown(rows):
 
 
 def figure(runs, rows, path):
-    fig, ax = plt.subplots(figsize=(8, 4.5))
+    fig, ax = plt.subplots(figsize=(13, 5))
     labels = []
     for i, row in enumerate(rows):
         band = [r['h_true_min'] for r in runs if band_of(r) == (row['noise'], row['delay_ms'], row['estimator'],
@@ -138,7 +138,7 @@ def figure(runs, rows, path):
         labels.append(f"{row['noise']} / {row['delay_ms']} ms\n{row['estimator']}{error}")
     ax.axhline(0.0, color='k', lw=0.8)
     ax.set_yscale('symlog', linthresh=1e-3)
-    ax.set_xticks(range(len(rows)), labels, fontsize=8)
+    ax.set_xticks(range(len(rows)), labels, fontsize=7)
     ax.set_ylabel('h_true_min of a run (symlog)')
     ax.set_title('Least h of the active CBF at the true state, per run')
     fig.tight_layout()
@@ -180,7 +180,10 @@ def main():
                    f"mismatch {r['mismatch']} gust {r['gust']} seed {r['seed']} {r['dims']}D {r['nominal']}: "
                    f"goal={r['reached_goal']} collided={r['collided']} h_true_min={r['h_true_min']}")
     if args.estimators:
-        with open(os.path.join(args.out, 'campaign.json')) as fh:
+        path = os.path.join(args.out, 'campaign.json')
+        if not os.path.exists(path):
+            sys.exit(f'--estimators keeps the other runs of {path}, which is missing: run the whole campaign once')
+        with open(path) as fh:
             runs += [r for r in json.load(fh)['runs'] if r['estimator'] not in args.estimators]
     return 0 if report(runs, args.out) else 1
 

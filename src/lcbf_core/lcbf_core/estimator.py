@@ -16,6 +16,8 @@ from .sim import rk4_step
 SENT_INPUTS = 100        # inputs kept (1 s at 10 ms): an older state is stale for the nodes anyway
 ESTIMATE_GAP = 0.1       # (s) measurements further apart than this restart the observer from the measurement
 INNOVATION_MEMORY = 0.01 # weight of a new innovation in the running mean of their squares (~100 samples)
+DISTURBANCE_LIMIT = 20.0 # (m/s^2 per axis) the most the disturbance observer believes: one absurd measurement
+                         # would otherwise make d^ inf, then nan, and every step after it invalid
 
 
 class StateEstimator:
@@ -84,7 +86,8 @@ class StateEstimator:
     def _learn_disturbance(self, x, stamp):
         """From one measurement to the next, dt apart, the velocity the prediction (with the estimate d^) missed is
         (d - d^) dt to first order: d^ moves by dt / tau of the way to d, a first-order lag with time constant tau
-        that holds a constant d exactly; measurements further apart than ESTIMATE_GAP restart the pair."""
+        that holds a constant d exactly; measurements further apart than ESTIMATE_GAP restart the pair, and d^
+        stays within DISTURBANCE_LIMIT."""
         if self._measured is not None:
             last_stamp, last = self._measured
             if stamp == last_stamp:
@@ -93,7 +96,9 @@ class StateEstimator:
             if 0.0 < dt <= ESTIMATE_GAP:
                 rows = self._velocity_rows
                 missed = x[rows] - self.predict(last, last_stamp, stamp)[rows]
-                self.disturbance[rows] += min(1.0, dt / self.disturbance_time) * missed / dt
+                if np.isfinite(missed).all():
+                    learnt = self.disturbance[rows] + min(1.0, dt / self.disturbance_time) * missed / dt
+                    self.disturbance[rows] = np.clip(learnt, -DISTURBANCE_LIMIT, DISTURBANCE_LIMIT)
         self._measured = (stamp, np.array(x, float))
 
     def predict(self, x, t0, t1):

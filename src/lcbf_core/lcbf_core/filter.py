@@ -404,9 +404,9 @@ class LyapunovCBFFilter:
         return found
 
     def _lqr_law(self, x, q):
-        """clf.lqr_law toward q, about the hover input that also cancels the learnt disturbance d^ where the
-        inputs reach the velocity states (least squares: the uav10's thrust, the planar rotors' sum) when the
-        disturbance observer is on: about the model's own, the law sinks under a thrust it lacks."""
+        """clf.lqr_law toward q; with the disturbance observer on, about the hover input that also cancels the
+        learnt d^ where the inputs reach the velocity states (least squares: the uav10's thrust, the planar
+        rotors' sum).  About the model's own hover input, a robot short of thrust would sink in every fallback."""
         d = self.estimator.disturbance
         if d is None:
             return clf.lqr_law(self.model, self.K_lqr, x, q)

@@ -149,8 +149,9 @@ def planar_two_rotor(gravity=2.0, thrust_max=2.0) -> Model:
         c_lo, c_hi = interval.cos(th_lo, th_hi)
         p_lo, p_hi = interval.times(s_lo, s_hi, S_lo[0], S_hi[0])
         q_lo, q_hi = interval.times(c_lo - 1.0, c_hi - 1.0, gravity + S_lo[0], gravity + S_hi[0])
+        ends = gravity * (np.sin(th_hi) - th_hi), gravity * (np.sin(th_lo) - th_lo)       # either sign of gravity
         rlo, rhi = np.zeros(6), np.zeros(6)
-        rlo[1], rhi[1] = gravity * (np.sin(th_hi) - th_hi) + p_lo, gravity * (np.sin(th_lo) - th_lo) + p_hi
+        rlo[1], rhi[1] = min(ends) + p_lo, max(ends) + p_hi
         rlo[3], rhi[3] = q_lo, q_hi
         return rlo, rhi
 

@@ -76,8 +76,10 @@ def test_the_linear_split_is_the_drift_and_the_law_bound_holds_at_every_sampled_
     P = clf.lqr(model)
     rng = np.random.default_rng(3)
     G0, proven = model.g(np.zeros(model.n)), 0
-    for _ in range(40):
+    for i in range(80):
         c, half = rng.normal(0.0, 0.3, model.n), rng.uniform(0.01, 0.3, model.n)
+        if i % 2:                     # wide boxes too: an angle's interval with an extremum of sin or cos inside
+            c, half = rng.normal(0.0, 2.0, model.n), rng.uniform(0.01, 4.0, model.n)
         K = rng.normal(0.0, 1.0, (model.m, model.n))
         X = rng.uniform(c - half, c + half, (300, model.n))
         rlo, rhi = remainder_box(c - half, c + half, K)
@@ -133,6 +135,23 @@ def test_the_uav_weights_docs_give_certify_table_ones_b():
     model = models.uav10()
     Q, R = np.diag([1.0, 0.01, 100.0, 0.01] * 2 + [1.0, 1.0]), np.diag([300.0, 300.0, 1.0])
     assert certify.certify(model, clf.lqr(model, Q, R), 1.5, R).verdict == 'certified'
+
+
+def test_the_planar_closed_loop_split_certifies_a_small_b_that_boxes_alone_do_not():
+    """planar_sim.yaml's P at b 0.001: certified within 20 000 boxes with the model's linear split (its g turns with
+    theta), undecided without it; and every sampled state of the shell has an input decreasing V as asked."""
+    import dataclasses
+    model, P, R, _ = shipped('planar_sim')
+    b, budget = 0.001, 20_000
+    cert = certify.certify(model, P, b, R, budget=budget)
+    assert cert.verdict == 'certified'
+    assert certify.certify(dataclasses.replace(model, linear_split=None), P, b, R, budget=budget).verdict == 'undecided'
+    rng = np.random.default_rng(5)
+    L = np.linalg.cholesky(P)
+    z = rng.normal(size=(300, model.n))
+    z *= np.sqrt(rng.uniform(certify.CORE, 1.0, (300, 1))) / np.linalg.norm(z, axis=1, keepdims=True)
+    for x in np.linalg.solve(L.T, np.sqrt(2 * b) * z.T).T:
+        assert min_decrease(model, P, x, samples=50) <= -cert.beta * 0.5 * x @ P @ x + 1e-12
 
 
 def test_a_budget_too_small_is_undecided_and_a_coupled_P_is_one_block():

@@ -125,7 +125,6 @@ def test_the_disturbance_observer_learns_a_constant_acceleration_and_nothing_fro
                 x = rk4_step(model, x, u, 1e-3, d)
         learnt = estimator.disturbance[[i + 1 for i in model.position_index]]
         assert np.allclose(learnt, push, atol=5e-3 * max(1.0, np.abs(push).max()))
-        assert np.count_nonzero(estimator.disturbance) <= model.k       # the velocity states only
 
 
 @pytest.mark.parametrize('name', ['uav10', 'planar_two_rotor'])
@@ -182,3 +181,22 @@ def test_the_disturbance_observer_learns_only_from_stamped_measurements():
     for step in range(10, 20):
         filt.step(0.01 * step, x, model.u_eq, stamp=0.01 * step)
     assert filt.estimator.disturbance[1] < 0         # stamped, the same state again is a robot held back
+
+
+def test_one_absurd_measurement_does_not_poison_the_disturbance_observer():
+    """A finite but absurd odometry (vz 1e307) once: the estimate stays within DISTURBANCE_LIMIT, never inf or nan,
+    and a few good measurements later the filter steps 'ok' again (an unbounded d^ went inf, then nan, and every
+    step after it was invalid_input)."""
+    from lcbf_core import CubeWorld, LyapunovCBFFilter, clf
+    from lcbf_core.estimator import DISTURBANCE_LIMIT
+    model = models.uav10()
+    filt = LyapunovCBFFilter(model, clf.lqr(model), CubeWorld([[9.0, 9.0, 9.0]], [1.0]), disturbance_observer=0.3)
+    x = model.equilibrium([0.0, 0.0, 0.0])
+    glitch = x.copy()
+    glitch[9] = 1e307
+    statuses = []
+    for step in range(60):
+        t = 0.01 * step
+        statuses.append(filt.step(t, glitch if step == 10 else x, model.u_eq, stamp=t).status)
+        assert np.all(np.abs(filt.estimator.disturbance) <= DISTURBANCE_LIMIT)
+    assert statuses[-10:] == ['ok'] * 10

@@ -223,9 +223,9 @@ class SafetyFilterNode(Node):
         stamp = self.x_stamp.sec + 1e-9 * self.x_stamp.nanosec
         if 0.0 <= now - stamp <= MAX_PREDICTION:
             return stamp
-        if self.params['compensate_delay']:
+        if self.params['compensate_delay'] or self.params['disturbance_observer']:
             self.throttle.warning(f'odom stamp {now - stamp:.3f} s before this node\'s clock: not on the same clock? '
-                                  'state used without delay compensation')
+                                  'state used without delay compensation, and the disturbance observer learns nothing')
         return None
 
     def send(self, u, stamp, status, level, message, out=None, u_nom=None, solve_ms=0.0, nominal=None,
