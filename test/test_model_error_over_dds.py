@@ -1,6 +1,7 @@
 """A plant that is not the model, over DDS: sim_plant flies the uav10 with its constants 20% off (seeded: 2.7 m/s^2
-more lift at hover than the model has), safety_filter learns the push (disturbance_observer) as an installed node,
-and no nominal comes (the filter filters hover), so the robot rises at a cube above it.  The filter stops it
+more lift at hover than the model has), safety_filter learns the push (disturbance_observer, with disturbance_bound
+0.5 m/s^2 for what it has not learnt) as an installed node, and no nominal comes (the filter filters hover), so the
+robot rises at a cube above it.  The filter stops it
 short, and its learnt acceleration on /diagnostics is the plant's own, worked out from the seeded constants and
 the command it sent.  (Without the observer, measured by hand once, the robot flew through the cube.)"""
 import ast
@@ -34,7 +35,10 @@ def test_the_filter_learns_the_plants_push_over_dds_and_stops_short_of_the_cube(
     config['/**/map_server']['ros__parameters']['map_file'] = str(map_path)
     config['/**/sim_plant']['ros__parameters'].update(start=[2.0, 2.0, 2.0], mismatch=MISMATCH,
                                                       model_error_seed=SEED)
-    config['/**/safety_filter']['ros__parameters']['disturbance_observer'] = 0.1
+    # What the observer has not learnt yet (its lag, the push's change with the thrust) and a command applied late
+    # over DDS on a loaded machine: a margin of 0.5 m/s^2 (without it, a fresh clone's test run once touched the
+    # cube by 1 cm).
+    config['/**/safety_filter']['ros__parameters'].update(disturbance_observer=0.1, disturbance_bound=0.5)
     path = tmp_path / 'config.yaml'
     path.write_text(yaml.safe_dump(config))
     procs = launch(path, nodes=NODES)
