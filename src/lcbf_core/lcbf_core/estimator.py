@@ -10,6 +10,7 @@ from collections import deque
 
 import numpy as np
 
+from .checks import non_negative
 from .model_error import velocity_rows
 from .sim import rk4_step
 
@@ -30,13 +31,11 @@ class StateEstimator:
     def __init__(self, model, compensate_delay=True, measurement_weight=1.0, track_error=False, disturbance_time=0.0):
         if not 0.0 < measurement_weight <= 1.0:
             raise ValueError(f'measurement_weight must be in (0, 1], got {measurement_weight!r}')
-        if not 0.0 <= disturbance_time < float('inf'):
-            raise ValueError(f'disturbance_time must be a non-negative time (s), got {disturbance_time!r}')
         self.model = model
         self.compensate_delay = bool(compensate_delay)
         self.weight = float(measurement_weight)
         self.track_error = bool(track_error)
-        self.disturbance_time = float(disturbance_time)
+        self.disturbance_time = non_negative('disturbance_time', disturbance_time)
         self._velocity_rows = velocity_rows(model)
         self.reset()
 
