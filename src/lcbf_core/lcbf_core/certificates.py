@@ -19,7 +19,7 @@ from .certify import BETA
 from .factory import clf_weights, model_and_clf, model_from
 from .params import ConfigError, load_config
 
-VERSION = 2
+VERSION = 3
 SHIPPED = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'certificates.json')
 SAMPLES = 5000          # the sampled check's states on a cache miss (~0.1 s)
 

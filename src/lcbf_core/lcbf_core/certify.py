@@ -6,10 +6,10 @@ eps b <= V(x) <= b has an input u in the box with
     dV/dx (f(x) + g(x) u) <= -beta V(x)                       (8), with beta(V) = beta V.
 
 Boxes cover the ellipsoid V <= b; boxes wholly outside it or inside the core V < eps b are dropped (V is
-convex: its tangent plane at the centre bounds it below on the box, and the same plane plus the quadratic
-term's largest value above).  If a box's centre has no input meeting (8), b is refuted with the centre as
-the counter-example.  Else the box is proven by either of two bounds, or split in two across its widest
-side (relative to the ellipsoid's extent):
+convex: its tangent plane at a point near its least value on the box bounds it below there, least_on_box;
+the centre's tangent plane plus the quadratic term's largest value bounds it above).  If a box's centre has
+no input meeting (8), b is refuted with the centre as the counter-example.  Else the box is proven by either
+of two bounds, or split in two across its widest side (relative to the ellipsoid's extent):
 - two inputs held over the whole box, the one that decreases V most at its centre (a corner of the input
   box, the decrease being linear in u) and the LQR law's there, u_eq - R^-1 g' P x clipped to the box, and
   for each a sound upper bound of the decrease over the box (interval arithmetic on the model's own f_box
@@ -17,10 +17,9 @@ side (relative to the ellipsoid's extent):
 - for a model whose closed loop under a linear law splits into an exact linear part and a remainder
   (Model.linear_split), where the LQR law u_eq - K x stays inside the input box over the whole box, the
   closed loop itself: dV/dt + beta V = -0.5 x'Wx + (P x)'r(x) with W = -(P (A - G K) + (A - G K)'P) - beta P
-  (G = g(0)) positive semi-definite, the concave quadratic bounded by its tangent plane (or by
-  lambda_min(W) |x|^2) and the remainder r, second order in x, by interval arithmetic.  Where the law is
-  unsaturated this costs a few boxes, not the (1/size)^n that bounds first order in the box's size need near
-  the surface where the best corner flips.
+  (G = g(0)) positive semi-definite, the concave quadratic bounded by least_on_box and the remainder r,
+  second order in x, by interval arithmetic.  Where the law is unsaturated this costs a few boxes, not the
+  (1/size)^n that bounds first order in the box's size need near the surface where the best corner flips.
 
 The core: for a model whose f is linear in x and g constant (velocity_setpoint, tello_translational, the
 uav10's vertical axis), the shell implies the core (at s x, 0 < s < 1, the input u_eq + s (u - u_eq) is in the
@@ -44,6 +43,26 @@ from . import interval
 BETA = 0.01         # (1/s) the decrease asked for: dV/dt <= -BETA V
 CORE = 1e-4         # eps: the core V < eps b is left out of the boxes (see the module's docstring)
 MAX_BOXES = 200_000
+DESCENT_STEPS = 20  # projected-gradient steps of least_on_box toward the minimiser
+
+
+def least_on_box(M, lo, hi, lam_min, lam_max):
+    """A sound lower bound of 0.5 x'Mx (M symmetric positive semi-definite, eigenvalues lam_min..lam_max) over the
+    box [lo, hi]: the tangent plane at a point x* of the box is below the convex form everywhere, and its least
+    value on the box is exact; x* is DESCENT_STEPS projected-gradient steps from the box's point nearest the
+    origin, so the bound nears the least value itself (the tangent plane at the centre alone, first order in the
+    box's size below it, left most boxes at the ellipsoid's surface undecided).  Never below that plane's bound,
+    nor below 0.5 lam_min |nearest|^2."""
+    nearest = np.clip(0.0, lo, hi)
+    x = nearest
+    if lam_max > 0:
+        for _ in range(DESCENT_STEPS):
+            x = np.clip(x - (M @ x) / lam_max, lo, hi)
+    best = 0.5 * max(lam_min, 0.0) * nearest @ nearest
+    for point in (x, 0.5 * (lo + hi)):
+        grad = M @ point
+        best = max(best, 0.5 * point @ M @ point + np.sum(np.minimum(grad * (lo - point), grad * (hi - point))))
+    return best
 
 
 class Certificate(NamedTuple):
@@ -76,6 +95,7 @@ class _Block:
         self.P = P[np.ix_(self.S, self.S)]
         self.R_inv = R_inv[np.ix_(self.I, self.I)]
         self.absP = np.abs(self.P)
+        self.P_eig = np.linalg.eigvalsh(self.P)[[0, -1]]
         self.u_min, self.u_max = model.u_min[self.I], model.u_max[self.I]
         self.law = None
         if model.linear_split is not None:
@@ -86,8 +106,8 @@ class _Block:
             self.K_full[np.ix_(self.I, self.S)] = K
             closed = A[np.ix_(self.S, self.S)] - G @ K
             W = -(self.P @ closed + closed.T @ self.P) - beta * self.P
-            lam = np.linalg.eigvalsh(W)[0]
-            if lam >= 0:                  # else -0.5 x'Wx is not concave: no bound from the law
+            lam = np.linalg.eigvalsh(W)[[0, -1]]
+            if lam[0] >= 0:               # else -0.5 x'Wx is not concave: no bound from the law
                 self.law = K, W, lam
 
     def law_bound(self, c, half):
@@ -100,10 +120,7 @@ class _Block:
         u_eq = self.model.u_eq[self.I]
         if np.any(u_eq + ulo < self.u_min) or np.any(u_eq + uhi > self.u_max):
             return None
-        quadratic = -0.5 * c @ W @ c + np.abs(W @ c) @ half           # concave: below its tangent plane
-        if lam > 0:
-            nearest = np.maximum(np.abs(c) - half, 0.0)                # |x| >= |nearest| on the box
-            quadratic = min(quadratic, -0.5 * lam * nearest @ nearest)
+        quadratic = -least_on_box(W, c - half, c + half, *lam)
         rlo, rhi = self.remainder_box(self.full(c - half), self.full(c + half), self.K_full)
         gradlo, gradhi = interval.linear(self.P, c - half, c + half)
         with np.errstate(invalid='ignore'):
@@ -129,9 +146,10 @@ class _Block:
         return u, float(grad @ (self.model.f(full)[self.S] + G @ u)), law
 
     def V_range(self, c, half):
-        """Bounds of V_B over the box c +- half (V convex: the tangent plane below, plane + quadratic above)."""
+        """Bounds of V_B over the box c +- half (V convex: least_on_box below, the centre's tangent plane plus the
+        quadratic term above)."""
         Vc, slope = self.V(c), np.abs(self.P @ c) @ half
-        return Vc - slope, Vc + slope + 0.5 * half @ self.absP @ half
+        return least_on_box(self.P, c - half, c + half, *self.P_eig), Vc + slope + 0.5 * half @ self.absP @ half
 
     def decrease_bound(self, lo, hi, u):
         """A sound upper bound of dV_B/dt = (P x)'(f(x) + g(x) u) over x in [lo, hi], u fixed."""

@@ -46,6 +46,33 @@ def test_the_decrease_bound_holds_at_every_sampled_state_of_its_box(name):
                     assert (block.P @ x) @ (model.f(full)[block.S] + G @ u) <= bound + 1e-9
 
 
+def test_least_on_box_is_below_the_least_value_and_closes_the_centre_planes_gap():
+    """least_on_box (V's lower bound on a box, and the law's quadratic) against scipy's bounded minimiser of
+    0.5 x'Mx, the slow reference, on 200 random boxes (a quarter near the origin; M well- and ill-conditioned, a
+    fifth singular): never above it, never below the centre's tangent plane, and closing at least 90% of that
+    plane's gap to the least value in 90% of the boxes."""
+    from scipy.optimize import minimize
+    rng = np.random.default_rng(7)
+    closed = []
+    for i in range(200):
+        basis = np.linalg.qr(rng.normal(size=(6, 6)))[0]
+        eig = rng.uniform(1.0, 10.0, 6) if i % 3 == 0 else 10 ** rng.uniform(-3.0, 3.0, 6)
+        eig[0] = 0.0 if i % 5 == 0 else eig[0]
+        M = basis @ np.diag(eig) @ basis.T
+        M = 0.5 * (M + M.T)
+        c, half = rng.normal(0.0, 0.1 if i % 4 == 0 else 1.0, 6), rng.uniform(0.01, 1.0, 6)
+        least = minimize(lambda x: 0.5 * x @ M @ x, np.clip(0.0, c - half, c + half), jac=lambda x: M @ x,
+                         bounds=list(zip(c - half, c + half)), method='L-BFGS-B',
+                         options={'ftol': 1e-15, 'gtol': 1e-12, 'maxiter': 10_000}).fun
+        lam = np.linalg.eigvalsh(M)
+        bound = certify.least_on_box(M, c - half, c + half, lam[0], lam[-1])
+        plane = 0.5 * c @ M @ c - np.abs(M @ c) @ half
+        assert plane - 1e-12 <= bound <= least + 1e-9 * max(1.0, abs(least))
+        if least - plane > 1e-9:
+            closed.append((bound - plane) / (least - plane))
+    assert np.quantile(closed, 0.1) >= 0.9
+
+
 @pytest.mark.parametrize('name', [n for n in models.names() if models.get(n).blocks])
 def test_a_models_blocks_are_independent_subsystems(name):
     """Each block's rows of f and g depend on its own states only and take its own inputs only, at sampled
