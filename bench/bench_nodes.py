@@ -3,7 +3,9 @@
 The four installed executables fly config/uav3d_sim.yaml toward its goal as separate processes,
 beside bench/relay_node.py, the cheapest possible /odom -> stamped-command node with the filter's
 entities (the baseline in the same run).  A probe measures, for 20 s:
-  - /odom -> /cmd/safe latency: receipt time minus the stamp of the state the command came from;
+  - /odom -> /cmd/safe latency: the time the probe's middleware took the command in (rmw's received_timestamp,
+    not the probe's callback, which serves the filter's and the relay's commands one after the other) minus
+    the stamp of the state the command came from;
   - the safety_filter timer's period jitter (p99 of |interval - 10 ms| over its last 1000 ticks, from
     its /diagnostics; only reports whose 10 s window lies wholly after the warm-up count), with
     safety_filter and map_server alone (no odom: the timer sends every command; in the suite every odom
@@ -66,8 +68,10 @@ class Probe:
         self.goal = self.node.create_publisher(PoseStamped, '/goal_pose', STREAM)
 
     def on_cmd(self, topic):
-        def cb(msg):
-            now = self.node.get_clock().now().nanoseconds
+        def cb(msg, info):
+            # When the middleware took the sample in, not when this probe's executor got round to it: the two
+            # commands come in together and one would wait for the other's callback.
+            now = info.get('received_timestamp') or self.node.get_clock().now().nanoseconds
             self.lat[topic].append((now - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) * 1e-6)
             self.received[topic].append(now * 1e-9)
         return cb
