@@ -52,7 +52,8 @@ def least_on_box(M, lo, hi, lam_min, lam_max):
     value on the box is exact; x* is DESCENT_STEPS projected-gradient steps from the box's point nearest the
     origin, so the bound nears the least value itself (the tangent plane at the centre alone, first order in the
     box's size below it, left most boxes at the ellipsoid's surface undecided).  Never below that plane's bound,
-    nor below 0.5 lam_min |nearest|^2."""
+    nor below 0.5 lam_min |nearest|^2, nor below 0; each bound less a rounding slack, as they are tight to the
+    last bits (0 is exact)."""
     nearest = np.clip(0.0, lo, hi)
     x = nearest
     if lam_max > 0:
@@ -62,7 +63,8 @@ def least_on_box(M, lo, hi, lam_min, lam_max):
     for point in (x, 0.5 * (lo + hi)):
         grad = M @ point
         best = max(best, 0.5 * point @ M @ point + np.sum(np.minimum(grad * (lo - point), grad * (hi - point))))
-    return best
+    reach = np.maximum(np.abs(lo), np.abs(hi))
+    return max(0.0, best - 16 * len(reach) * np.finfo(float).eps * max(lam_max, 0.0) * (reach @ reach))
 
 
 class Certificate(NamedTuple):

@@ -67,7 +67,8 @@ def test_least_on_box_is_below_the_least_value_and_closes_the_centre_planes_gap(
         lam = np.linalg.eigvalsh(M)
         bound = certify.least_on_box(M, c - half, c + half, lam[0], lam[-1])
         plane = 0.5 * c @ M @ c - np.abs(M @ c) @ half
-        assert plane - 1e-12 <= bound <= least + 1e-9 * max(1.0, abs(least))
+        slack = 1e-12 * (1.0 + lam[-1] * np.sum((np.abs(c) + half) ** 2))        # least_on_box's rounding slack
+        assert plane - slack <= bound <= least + 1e-9 * max(1.0, abs(least))
         if least - plane > 1e-9:
             closed.append((bound - plane) / (least - plane))
     assert np.quantile(closed, 0.1) >= 0.9

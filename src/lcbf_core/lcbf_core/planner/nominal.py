@@ -268,7 +268,8 @@ class NominalPlanner:
         return point if self._hold_target is None else self._hold_target
 
     def _threatened(self, x, p):
-        """Whether the robot, keeping its velocity, meets a cube that moves (grown by the clearance) within EVADE_TIME:
+        """Whether the robot, keeping its velocity, meets a cube moving at STILL_SPEED or more (grown by the clearance)
+        within EVADE_TIME:
         then it holds out of their way as a waiting robot does (_hold_point; 'evading'), not along its route,
         which a robot as slow to turn as a cube is fast cannot fly out of the way in time."""
         if self.moving is None or not len(self._movers):
