@@ -14,10 +14,6 @@ import numpy as np
 from .margin import BoxMargin
 from .world import CubeWorld, cube_gaps
 
-# m/s: a cube slower than this (a robot hovering, waiting, arrived: its velocity is never exactly 0) is still to
-# the planners: routed around, not evaded, whatever the robots' names.
-STILL_SPEED = 0.1
-
 
 class MovingCubes:
     """N cubes: centres (N, k) at time `stamp` (s), edge lengths (N,), velocities (N, k) in m/s."""

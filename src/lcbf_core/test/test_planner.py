@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lcbf_core import CubeWorld, clf, models
-from lcbf_core.moving import STILL_SPEED, MovingCubes
+from lcbf_core.moving import MovingCubes
 from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, arrival, astar, way_out, with_blocked
 from lcbf_core.planner.laws import CARROT_LEADS, carrot
 from lcbf_core.planner.route import segment_free
@@ -399,8 +399,7 @@ def test_a_robot_flying_at_a_moving_cube_evades_it_and_not_a_still_one():
     world = CubeWorld(np.zeros((0, 2)), np.zeros(0), bounds=([0, 0], [20, 10]))
     x = planar.equilibrium([5, 5])
     x[1] = 1.0                                                     # flying +x at 1 m/s
-    for velocity, evades in (([-1.0, 0.0], True), ([0.0, 0.0], False), ([-0.5 * STILL_SPEED, 0.0], False),
-                             ([0.0, 1.0], False)):
+    for velocity, evades in (([-1.0, 0.0], True), ([0.0, 0.0], False), ([0.0, 1.0], False)):
         planner = NominalPlanner(planar, world, plan_clearance=0.3)
         planner.set_goal([17, 5])
         cube = MovingCubes([[8.5, 5.0]], [1.0], [velocity])        # head-on: they meet in 1.2 s
@@ -413,24 +412,6 @@ def test_a_robot_flying_at_a_moving_cube_evades_it_and_not_a_still_one():
             target = planner._hold_target
             assert abs(target[1] - 5.0) >= 1.0 and abs(target[0] - 5.0) <= 1.5          # aside, not ahead
             np.testing.assert_allclose(cmd.u, clf.lqr_law(planar, planner.K_evade, x, target))
-
-
-def test_two_robots_hovering_side_by_side_route_around_each_other_and_do_not_hold_for_good():
-    """make swarm's 3D swap of two robots, seeds 7 and 9: they came to hover 1.24 m apart, each inside the other's
-    evasion reach (its cube grown by the clearance), and each planner, taking the other's drift of a few mm/s for
-    motion, held out of its way for good: neither arrived in 90 s.  A cube slower than STILL_SPEED is routed
-    around, as a still one."""
-    uav = models.get('uav10')
-    world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [20, 20, 10]))
-    a, b = [10.46, 9.24, 4.73], [11.35, 9.62, 5.51]
-    for here, other, goal in ((a, b, [13.06, 2.61, 4.0]), (b, a, [6.94, 17.39, 6.0])):
-        planner = NominalPlanner(uav, world)
-        planner.set_goal(goal)
-        for drift in ([0.0, 0.0, 0.0], [0.004, -0.002, 0.001]):
-            planner.set_moving(MovingCubes([other], [0.4], [drift]))
-            assert planner.command(uav.equilibrium(here), 0.0).status == 'following'
-        planner.set_moving(MovingCubes([other], [0.4], [[0.0, 0.0, -0.5]]))       # coming down on it: evades
-        assert planner.command(uav.equilibrium(here), 0.0).status == 'evading'
 
 
 def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clearance=0.0):

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import clf
-from ..moving import STILL_SPEED, MovingCubes
+from ..moving import MovingCubes
 from .grid import OccupancyGrid, with_blocked
 from .laws import bang_bang, carrot
 from .progress import ProgressMonitor
@@ -101,10 +101,8 @@ class NominalPlanner:
         self.moving = moving if moving is not None and len(moving) else None
         # The sweeps follow them as they will go: bouncing off the bounds, as the map server's and the sim's do.
         self._paths = None if self.moving is None else self.moving.bounced(self.world.bounds, self.HOLD_SWEEP)
-        # Those that move, for _threatened at every call (a still one: the route goes around it).  Two robots
-        # hovering side by side each had the other inside its evasion's reach and held there for good.
-        self._movers = None if self._paths is None else \
-            self._paths.subset(np.linalg.norm(self._paths.velocities, axis=1) >= STILL_SPEED)
+        # Those that move, for _threatened at every call (a still one: the route goes around it).
+        self._movers = None if self._paths is None else self._paths.subset(self._paths.velocities.any(axis=1))
         self._sweep_due = self.moving is not None
         self._hold_due = self.moving is not None     # _hold_point works it out again for these cubes
 
@@ -268,8 +266,7 @@ class NominalPlanner:
         return point if self._hold_target is None else self._hold_target
 
     def _threatened(self, x, p):
-        """Whether the robot, keeping its velocity, meets a cube moving at STILL_SPEED or more (grown by the clearance)
-        within EVADE_TIME:
+        """Whether the robot, keeping its velocity, meets a cube that moves (grown by the clearance) within EVADE_TIME:
         then it holds out of their way as a waiting robot does (_hold_point; 'evading'), not along its route,
         which a robot as slow to turn as a cube is fast cannot fly out of the way in time."""
         if self.moving is None or not len(self._movers):
