@@ -414,6 +414,27 @@ def test_a_robot_flying_at_a_moving_cube_evades_it_and_not_a_still_one():
             np.testing.assert_allclose(cmd.u, clf.lqr_law(planar, planner.K_evade, x, target))
 
 
+def test_two_robots_hovering_side_by_side_go_on_and_do_not_hold_for_good():
+    """make swarm's 3D swap of two robots, seeds 7 and 9: they came to hover 1.24 m apart, each inside the other's
+    evasion reach (its cube grown by the clearance), and each planner, taking the other's drift of a few mm/s for
+    motion, held out of its way for good: neither arrived in 90 s.  One within the reach that does not close in
+    faster than CLOSING_SPEED is routed around; one that does is evaded, as one from outside that will meet it."""
+    uav = models.get('uav10')
+    world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [20, 20, 10]))
+    a, b = [10.46, 9.24, 4.73], [11.35, 9.62, 5.51]
+    closing = NominalPlanner.CLOSING_SPEED
+    for here, other, goal in ((a, b, [13.06, 2.61, 4.0]), (b, a, [6.94, 17.39, 6.0])):
+        toward = np.subtract(here, other) / np.linalg.norm(np.subtract(here, other))    # from the other to here
+        for centre, velocity, status in ((other, [0.004, -0.002, 0.001], 'following'),
+                                         (other, [0.0, 0.0, 0.0], 'following'),
+                                         (other, 0.5 * closing * toward, 'following'),
+                                         (other, 2.0 * closing * toward, 'evading'),
+                                         (np.add(here, [0.0, 0.0, 1.0]), [0.0, 0.0, -0.5], 'evading')):   # from above
+            planner = NominalPlanner(uav, world)
+            planner.set_goal(goal)
+            planner.set_moving(MovingCubes([centre], [0.4], [velocity]))
+            assert planner.command(uav.equilibrium(here), 0.0).status == status, (here, velocity)
+
 def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clearance=0.0):
     """laws.carrot's reference: every lead in turn, nearest first, until one fails."""
     here = chosen = path.at(s)

@@ -42,6 +42,7 @@ class NominalPlanner:
     HOLD_SWEEP = 5.0               # s: a waiting robot holds out of where the cubes go in this time
     HOLD_REACH = 3.0               # m: and at most this far from where it would wait
     EVADE_TIME = 2.5               # s: a robot that would meet a cube within this holds out of its way instead
+    CLOSING_SPEED = 0.1            # m/s: a cube already within its reach that closes slower is routed around
     EVADE_WEIGHT = 10.0            # its LQR's position weight (Q = I elsewhere): I's took a two-rotor 0.2 m in 2 s
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
@@ -273,8 +274,16 @@ class NominalPlanner:
             return False
         paths = self._movers
         velocity = self.model.f(x)[list(self.model.position_index)]       # no input enters the positions' rate
-        relative = MovingCubes(paths.centers, paths.sizes, paths.velocities - velocity, paths.stamp)
-        return bool(relative.swept(p[None], 0.0, self.EVADE_TIME, self.robot_radius + self.plan_clearance).any())
+        relative = paths.velocities - velocity
+        reach = self.robot_radius + self.plan_clearance
+        offset = paths.centers - p
+        # One already within the reach threatens only while it closes in: two robots hovering side by side,
+        # each inside the other's reach and evading the other's drift of a few mm/s, held for good.
+        inside = np.all(np.abs(offset) <= paths.sizes[:, None] / 2 + reach, axis=1)
+        closing = np.einsum('ij,ij->i', offset, relative) < -self.CLOSING_SPEED * np.linalg.norm(offset, axis=1)
+        keep = ~inside | closing
+        threats = MovingCubes(paths.centers[keep], paths.sizes[keep], relative[keep], paths.stamp)
+        return bool(threats.swept(p[None], 0.0, self.EVADE_TIME, reach).any())
 
     def _swept_ahead(self, p, s):
         """Whether a moving cube goes within SWEEP_CHECK where the route is, SWEEP_AHEAD m ahead of s (or of
