@@ -417,8 +417,8 @@ def test_a_robot_flying_at_a_moving_cube_evades_it_and_not_a_still_one():
 def test_two_robots_hovering_side_by_side_go_on_and_do_not_hold_for_good():
     """make swarm's 3D swap of two robots, seeds 7 and 9: they came to hover 1.24 m apart, each inside the other's
     evasion reach (its cube grown by the clearance), and each planner, taking the other's drift of a few mm/s for
-    motion, held out of its way for good: neither arrived in 90 s.  One within the reach that does not close in
-    faster than CLOSING_SPEED is routed around; one that does is evaded, as one from outside that will meet it."""
+    motion, held out of its way for good: neither arrived in 90 s.  One within the reach, slower than CLOSING_SPEED
+    and not closing in faster, is routed around; one that closes or passes is evaded, as one that will meet it."""
     uav = models.get('uav10')
     world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [20, 20, 10]))
     a, b = [10.46, 9.24, 4.73], [11.35, 9.62, 5.51]
@@ -429,6 +429,7 @@ def test_two_robots_hovering_side_by_side_go_on_and_do_not_hold_for_good():
                                          (other, [0.0, 0.0, 0.0], 'following'),
                                          (other, 0.5 * closing * toward, 'following'),
                                          (other, 2.0 * closing * toward, 'evading'),
+                                         (other, 0.5 * np.cross(toward, [0.0, 0.0, 1.0]), 'evading'),   # passing
                                          (np.add(here, [0.0, 0.0, 1.0]), [0.0, 0.0, -0.5], 'evading')):   # from above
             planner = NominalPlanner(uav, world)
             planner.set_goal(goal)
