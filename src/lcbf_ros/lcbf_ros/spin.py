@@ -27,15 +27,28 @@ def _stop_on_signals():
     """
     stop = threading.Event()
     stop.deadline = None        # the STOP_DEADLINE timer, from the first signal on
+    lock = threading.Lock()
+
+    def arm():
+        with lock:
+            if stop.deadline is None:
+                stop.deadline = _exit_unless_done(STOP_DEADLINE, 'the spin loop did not end', 1)
 
     def handler(signum, frame):
+        arm()
         stop.set()
-        stop.deadline = _exit_unless_done(STOP_DEADLINE, 'the spin loop did not end', 1)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
+    # The handler waits for the main thread, which may be stuck in C (rclpy, DDS): a node was seen deaf to
+    # SIGINT for 8 s, its deadline never set.  The signal's C handler writes to this pipe from any thread, and
+    # a thread of our own arms the deadline from it.
+    read_end, write_end = os.pipe()
+    os.set_blocking(write_end, False)
+    signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
+    threading.Thread(target=lambda: (os.read(read_end, 1), arm()), name='signal_deadline', daemon=True).start()
     return stop
 
 

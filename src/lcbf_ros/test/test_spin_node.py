@@ -17,7 +17,15 @@ import sys, time
 import rclpy.node
 from lcbf_ros.spin import spin_node
 
-build_s, shutdown_s, callback_s, teardown_s = map(float, sys.argv[1:5])
+build_s, shutdown_s, callback_s, teardown_s, c_callback_s = map(float, sys.argv[1:6])
+
+
+def stuck_in_c():
+    """Blocked in C with the signals masked, as a call into rclpy or DDS that never returns: no Python handler
+    can run in this thread meanwhile."""
+    import ctypes, signal
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    ctypes.CDLL(None).sleep(int(c_callback_s))
 
 class Node(rclpy.node.Node):
     def __init__(self):
@@ -26,6 +34,8 @@ class Node(rclpy.node.Node):
         super().__init__('spin_node_probe')
         if callback_s:
             self.create_timer(0.2, lambda: time.sleep(callback_s))
+        if c_callback_s:
+            self.create_timer(0.2, stuck_in_c)
         print('spinning', flush=True)
 
     def on_shutdown(self):
@@ -41,12 +51,14 @@ sys.exit(spin_node(Node))
 
 
 @contextlib.contextmanager
-def node_process(domain_id, build_s, shutdown_s, callback_s=0.0, teardown_s=0.0):
+def node_process(domain_id, build_s, shutdown_s, callback_s=0.0, teardown_s=0.0, c_callback_s=0.0):
     """The probe node in a subprocess (stdout and stderr as lines): it sleeps build_s in its constructor,
-    shutdown_s in on_shutdown, callback_s in a 5 Hz timer's callback, teardown_s in destroy_node."""
+    shutdown_s in on_shutdown, callback_s in a 5 Hz timer's callback, teardown_s in destroy_node, c_callback_s
+    in C with the signals masked in a 5 Hz timer's callback."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path), ROS_DOMAIN_ID=str(domain_id))
-    proc = subprocess.Popen([sys.executable, '-c', NODE, *map(str, (build_s, shutdown_s, callback_s, teardown_s))],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    times = (build_s, shutdown_s, callback_s, teardown_s, c_callback_s)
+    proc = subprocess.Popen([sys.executable, '-c', NODE, *map(str, times)], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
     proc.lines = queue.Queue()       # read on a thread, so that waiting for a line can time out
 
     def read():
@@ -130,3 +142,16 @@ def test_a_callback_stuck_past_the_signal_ends_the_process_with_an_error(domain_
         proc.send_signal(signal.SIGTERM)
         assert 'the spin loop did not end' in wait_for_prefix(proc, '[ERROR]', timeout=6.0)
         assert proc.wait(5) == 1
+
+
+def test_a_main_thread_stuck_in_c_still_ends_the_process_after_the_deadline(domain_id):
+    """The Python handler never runs while the main thread is in C; the deadline is armed from the signal's
+    wakeup fd by a thread of spin_node's own."""
+    with node_process(domain_id, 0.0, 0.0, c_callback_s=60.0) as proc:
+        wait_for_line(proc, 'spinning')
+        time.sleep(0.5)                     # inside the stuck callback
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        assert 'the spin loop did not end' in wait_for_prefix(proc, '[ERROR]', timeout=6.0)
+        assert proc.wait(5) == 1
+        assert 2.5 <= time.monotonic() - t0 <= 6.0
