@@ -58,6 +58,7 @@ class Probe:
         self.lat = {'/cmd/safe': [], '/bench/relay': []}
         self.received = {topic: [] for topic in self.lat}             # receipt times (s), for the intervals
         self.jitter = []
+        self.callback_clock = 0                                       # latencies not from received_timestamp
         for topic in self.lat:
             self.node.create_subscription(Vector3Stamped, topic, self.on_cmd(topic), STREAM)
         # /cmd/safe has two readers, sim_plant and this probe; a write costs per reader, so the relay's has two.
@@ -71,7 +72,10 @@ class Probe:
         def cb(msg, info):
             # When the middleware took the sample in, not when this probe's executor got round to it: the two
             # commands come in together and one would wait for the other's callback.
-            now = info.get('received_timestamp') or self.node.get_clock().now().nanoseconds
+            now = info.get('received_timestamp')
+            if not now:                      # an rmw that does not give it: the callback's clock, counted
+                now = self.node.get_clock().now().nanoseconds
+                self.callback_clock += 1
             self.lat[topic].append((now - (msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)) * 1e-6)
             self.received[topic].append(now * 1e-9)
         return cb
@@ -93,6 +97,7 @@ class Probe:
         for v in (*self.lat.values(), *self.received.values()):
             v.clear()
         self.jitter.clear()
+        self.callback_clock = 0
         self.cleared_at = time.monotonic()
 
     def jitter_after_warmup(self):
@@ -117,7 +122,7 @@ def suite_run(config, logs, env, goal):
         probe.spin(WINDOW)
         elapsed = time.monotonic() - t1
         cpu = {name: 100 * (cpu_seconds(procs[name].pid) - c) / elapsed for name, c in cpu0.items()}
-        lat = probe.lat
+        lat, callback_clock = probe.lat, probe.callback_clock
         gaps = {topic: np.diff(t) * 1e3 for topic, t in probe.received.items()}
     finally:
         probe.close()
@@ -130,7 +135,7 @@ def suite_run(config, logs, env, goal):
     return {'p50': np.percentile(f, 50), 'p99': np.percentile(f, 99), 'r50': np.percentile(r, 50),
             'r99': np.percentile(r, 99), 'cpu': cpu['safety_filter'], 'cpu_relay': cpu['relay'],
             'rate': len(f) / elapsed, 'elapsed': elapsed, 'gaps': g, 'gaps_relay': gr,
-            'gap_max': g.max(), 'exit_s': exit_s, 'codes': codes}
+            'gap_max': g.max(), 'exit_s': exit_s, 'codes': codes, 'callback_clock': callback_clock}
 
 
 def print_table(run, idle_jitter):
@@ -182,6 +187,9 @@ def main():
               f"{run['r99']:.2f} ms ({run['p50'] / run['r50']:.2f}x / {run['p99'] / run['r99']:.2f}x); CPU "
               f"{run['cpu']:.1f}% against {run['cpu_relay']:.1f}% ({run['cpu'] / max(run['cpu_relay'], 0.1):.2f}x); "
               f"/cmd/safe {run['rate']:.1f} Hz, largest interval {run['gap_max']:.1f} ms")
+        if run['callback_clock']:
+            print(f"  {run['callback_clock']} latencies from the probe's callback clock: the rmw gave no reception "
+                  "time (they include the probe's own wait)")
     last = runs[-1]
     print_table(last, idle_jitter)
     checks = [(f'latency p99 <= 5 ms (got {last["p99"]:.2f})', last['p99'] <= 5.0),
