@@ -14,6 +14,11 @@ import numpy as np
 from .margin import BoxMargin
 from .world import CubeWorld, cube_gaps
 
+# m/s: a body slower than this (hovering, waiting, arrived) is still: every planner routes around such a robot,
+# whatever the names (swarm.Bodies), and a still cube already within a robot's evasion reach is not evaded for its
+# drift unless the two close in faster than this (NominalPlanner._threatened).
+STILL_SPEED = 0.1
+
 
 class MovingCubes:
     """N cubes: centres (N, k) at time `stamp` (s), edge lengths (N,), velocities (N, k) in m/s."""

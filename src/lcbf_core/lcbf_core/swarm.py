@@ -11,12 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .factory import make_filter, make_moving, make_planner, walled
-from .moving import MovingCubes, MovingTruth, joined
+from .moving import STILL_SPEED, MovingCubes, MovingTruth, joined
 from .params import ConfigError
 from .sim import CLEARANCE_RANGE, ScenarioResult, outside_map, percentiles, rk4_step, timed_step
 
-# m/s: a robot slower than this (hovering, waiting, arrived) is routed around by every planner, whatever the names.
-STILL_SPEED = 0.1
 # m beyond the robot radius that every start and goal of the swap keeps from the cubes.
 SWAP_CLEARANCE = 0.3
 # m: how far along its diameter, in or out, a pair of start and goal may slide off the circle to be free.

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from lcbf_core import CubeWorld, clf, models
-from lcbf_core.moving import MovingCubes
+from lcbf_core.moving import STILL_SPEED, MovingCubes
 from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, arrival, astar, way_out, with_blocked
 from lcbf_core.planner.laws import CARROT_LEADS, carrot
 from lcbf_core.planner.route import segment_free
@@ -417,24 +417,35 @@ def test_a_robot_flying_at_a_moving_cube_evades_it_and_not_a_still_one():
 def test_two_robots_hovering_side_by_side_go_on_and_do_not_hold_for_good():
     """make swarm's 3D swap of two robots, seeds 7 and 9: they came to hover 1.24 m apart, each inside the other's
     evasion reach (its cube grown by the clearance), and each planner, taking the other's drift of a few mm/s for
-    motion, held out of its way for good: neither arrived in 90 s.  One within the reach, slower than CLOSING_SPEED
-    and not closing in faster, is routed around; one that closes or passes is evaded, as one that will meet it."""
+    motion, held out of its way for good: neither arrived in 90 s.  One within the reach, slower than STILL_SPEED
+    and not closing in faster (the two robots' velocities), is routed around; one that closes or passes is evaded,
+    as one that will meet it."""
     uav = models.get('uav10')
     world = CubeWorld(np.zeros((0, 3)), np.zeros(0), bounds=([0, 0, 0], [20, 20, 10]))
     a, b = [10.46, 9.24, 4.73], [11.35, 9.62, 5.51]
-    closing = NominalPlanner.CLOSING_SPEED
+    velocity_rows, drift = [1, 5, 9], [0.004, -0.002, 0.001]
     for here, other, goal in ((a, b, [13.06, 2.61, 4.0]), (b, a, [6.94, 17.39, 6.0])):
+        planner = NominalPlanner(uav, world)
+        reach = 0.4 / 2 + planner.robot_radius + planner.plan_clearance
+        assert np.all(np.abs(np.subtract(here, other)) <= reach)                    # within each other's reach
         toward = np.subtract(here, other) / np.linalg.norm(np.subtract(here, other))    # from the other to here
-        for centre, velocity, status in ((other, [0.004, -0.002, 0.001], 'following'),
-                                         (other, [0.0, 0.0, 0.0], 'following'),
-                                         (other, 0.5 * closing * toward, 'following'),
-                                         (other, 2.0 * closing * toward, 'evading'),
-                                         (other, 0.5 * np.cross(toward, [0.0, 0.0, 1.0]), 'evading'),   # passing
-                                         (np.add(here, [0.0, 0.0, 1.0]), [0.0, 0.0, -0.5], 'evading')):   # from above
+        for centre, velocity, own, status in (
+                (other, drift, 0.0, 'following'),
+                (other, [0.0, 0.0, 0.0], 0.0, 'following'),                   # still: not a mover at all
+                (other, 0.5 * STILL_SPEED * toward, 0.0, 'following'),        # closing, slowly
+                (other, 0.5 * STILL_SPEED * toward, -0.3 * STILL_SPEED, 'following'),  # both, still too slowly
+                (other, drift, -3.0 * STILL_SPEED, 'evading'),                 # this one flies at the other
+                (other, drift, 3.0 * STILL_SPEED, 'following'),                # and away from it
+                (other, 2.0 * STILL_SPEED * toward, 0.0, 'evading'),           # not still
+                (other, 0.5 * np.cross(toward, [0.0, 0.0, 1.0]), 0.0, 'evading'),   # passing
+                (np.add(here, [0.0, 0.0, 1.0]), [0.0, 0.0, -0.5], 0.0, 'evading')):     # coming down from above
             planner = NominalPlanner(uav, world)
             planner.set_goal(goal)
             planner.set_moving(MovingCubes([centre], [0.4], [velocity]))
-            assert planner.command(uav.equilibrium(here), 0.0).status == status, (here, velocity)
+            x = uav.equilibrium(here)
+            x[velocity_rows] = own * toward                        # along `toward`: away from the other
+            assert planner.command(x, 0.0).status == status, (here, velocity, own)
+
 
 def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clearance=0.0):
     """laws.carrot's reference: every lead in turn, nearest first, until one fails."""

@@ -27,29 +27,44 @@ def _stop_on_signals():
     """
     stop = threading.Event()
     stop.deadline = None        # the STOP_DEADLINE timer, from the first signal on
-    lock = threading.Lock()
+    stop.ended = False          # the loop has ended (_disarm): no deadline from then on
+    stop.lock = threading.Lock()
 
     def arm():
-        with lock:
-            if stop.deadline is None:
+        with stop.lock:
+            if stop.deadline is None and not stop.ended:
                 stop.deadline = _exit_unless_done(STOP_DEADLINE, 'the spin loop did not end', 1)
 
     def handler(signum, frame):
-        arm()
-        stop.set()
+        # The defaults first: a second signal must not run this again while arm() holds the lock.
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        arm()
+        stop.set()
 
     signal.signal(signal.SIGINT, handler)
     signal.signal(signal.SIGTERM, handler)
     # The handler waits for the main thread, which may be stuck in C (rclpy, DDS): a node was seen deaf to
-    # SIGINT for 8 s, its deadline never set.  The signal's C handler writes to this pipe from any thread, and
-    # a thread of our own arms the deadline from it.
+    # SIGINT for 8 s, its deadline never set.  The signal's C handler writes its number to this pipe from any
+    # thread, and a thread of our own arms the deadline from it.
     read_end, write_end = os.pipe()
     os.set_blocking(write_end, False)
     signal.set_wakeup_fd(write_end, warn_on_full_buffer=False)
-    threading.Thread(target=lambda: (os.read(read_end, 1), arm()), name='signal_deadline', daemon=True).start()
+
+    def watch():
+        while os.read(read_end, 1)[0] not in (signal.SIGINT, signal.SIGTERM):
+            pass
+        arm()
+    threading.Thread(target=watch, name='signal_deadline', daemon=True).start()
     return stop
+
+
+def _disarm(stop):
+    """The loop has ended: its deadline is cancelled, and none is armed from now on."""
+    with stop.lock:
+        stop.ended = True
+        if stop.deadline is not None:
+            stop.deadline.cancel()
 
 
 def _exit_unless_done(seconds, what, code):
@@ -94,8 +109,7 @@ def spin_node(make_node, args=None, executor=None):
             # A bounded wait: the signal handler runs, and the flag is read, ten times a second.
             spinner.spin_once(timeout_sec=0.1)
     finally:
-        if stop.deadline is not None:
-            stop.deadline.cancel()
+        _disarm(stop)
         # Daemons: after a second signal (KeyboardInterrupt here) the process must not wait for a stuck one.
         shutdowns = [threading.Thread(target=node.on_shutdown, daemon=True) for node in nodes
                      if hasattr(node, 'on_shutdown')]

@@ -25,6 +25,7 @@ def stuck_in_c():
     can run in this thread meanwhile."""
     import ctypes, signal
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    print('stuck in C', flush=True)
     ctypes.CDLL(None).sleep(int(c_callback_s))
 
 class Node(rclpy.node.Node):
@@ -148,8 +149,7 @@ def test_a_main_thread_stuck_in_c_still_ends_the_process_after_the_deadline(doma
     """The Python handler never runs while the main thread is in C; the deadline is armed from the signal's
     wakeup fd by a thread of spin_node's own."""
     with node_process(domain_id, 0.0, 0.0, c_callback_s=60.0) as proc:
-        wait_for_line(proc, 'spinning')
-        time.sleep(0.5)                     # inside the stuck callback
+        wait_for_line(proc, 'stuck in C')
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         assert 'the spin loop did not end' in wait_for_prefix(proc, '[ERROR]', timeout=6.0)

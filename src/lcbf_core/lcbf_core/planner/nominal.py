@@ -5,7 +5,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import clf
-from ..moving import MovingCubes
+from ..moving import STILL_SPEED, MovingCubes
 from .grid import OccupancyGrid, with_blocked
 from .laws import bang_bang, carrot
 from .progress import ProgressMonitor
@@ -42,7 +42,6 @@ class NominalPlanner:
     HOLD_SWEEP = 5.0               # s: a waiting robot holds out of where the cubes go in this time
     HOLD_REACH = 3.0               # m: and at most this far from where it would wait
     EVADE_TIME = 2.5               # s: a robot that would meet a cube within this holds out of its way instead
-    CLOSING_SPEED = 0.1            # m/s: a cube within its reach, slower and closing slower, is routed around
     EVADE_WEIGHT = 10.0            # its LQR's position weight (Q = I elsewhere): I's took a two-rotor 0.2 m in 2 s
 
     def __init__(self, model, world, grid_cell=0.5, robot_radius=0.2, plan_clearance=0.5, replan_distance=1.0,
@@ -277,12 +276,13 @@ class NominalPlanner:
         relative = paths.velocities - velocity
         reach = self.robot_radius + self.plan_clearance
         offset = paths.centers - p
-        # A nearly still one already within the reach threatens only while the two close in: two robots hovering
-        # side by side, each inside the other's reach and evading the other's drift of a few mm/s, held for good.
+        # A still one (STILL_SPEED) already within the reach threatens only while the two close in: two robots
+        # hovering side by side, each inside the other's reach and evading the other's drift of a few mm/s, held
+        # for good.
         inside = np.all(np.abs(offset) <= paths.sizes[:, None] / 2 + reach, axis=1)
-        drifting = np.linalg.norm(paths.velocities, axis=1) < self.CLOSING_SPEED
-        closing = np.einsum('ij,ij->i', offset, relative) < -self.CLOSING_SPEED * np.linalg.norm(offset, axis=1)
-        keep = ~(inside & drifting) | closing
+        still = np.linalg.norm(paths.velocities, axis=1) < STILL_SPEED
+        closing = np.einsum('ij,ij->i', offset, relative) < -STILL_SPEED * np.linalg.norm(offset, axis=1)
+        keep = ~(inside & still) | closing
         threats = MovingCubes(paths.centers[keep], paths.sizes[keep], relative[keep], paths.stamp)
         return bool(threats.swept(p[None], 0.0, self.EVADE_TIME, reach).any())
 
