@@ -15,7 +15,9 @@ entities (the baseline in the same run).  A probe measures, for 20 s:
   - at the end, the time from SIGINT to the exit of the last of the four nodes.
 The suite runs --runs times in a row (default 5); in every run the latency p50 and p99 and the filter's CPU
 must be within 1.3x the relay's (bench/relay_node.py: the same subscriptions and publications, the same
-messages out, its command read by as many readers).
+messages out, its command read by as many readers).  The filter, sim_plant and the relay run alike at SCHED_FIFO
+--realtime (default 10) under chrt, where the host allows it (else at normal priority, said so); the rest at
+normal priority.
 Targets: latency p99 <= 5 ms, jitter p99 <= 1 ms on the idle machine, safety_filter CPU <= 30%, exits
 within 0.5 s.
 """
@@ -40,6 +42,10 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DOMAIN = 91
 WINDOW = 20.0
 JITTER_WINDOW = 10.0     # s: the node's 1000-tick window at 100 Hz
+# --realtime runs these and the relay at one SCHED_FIFO priority, as a real-time deployment runs a safety filter
+# and its odometry (docs/nodes.md): on a busy host a long callback is preempted more than a short one.
+REALTIME_NODES = ('safety_filter', 'sim_plant')
+REALTIME = 10
 
 
 def cpu_seconds(pid):
@@ -108,10 +114,28 @@ class Probe:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def suite_run(config, logs, env, goal):
-    """The four nodes and the relay for WINDOW s after a warm-up: the figures of one run."""
-    procs = start_nodes(SUITE, config, logs, env)
-    procs['relay'] = subprocess.Popen([sys.executable, os.path.join(ROOT, 'bench', 'relay_node.py')],
+def realtime_prefix(priority):
+    """['chrt', '-f', priority] when this host runs a process at that SCHED_FIFO priority (CAP_SYS_NICE or an
+    rtprio limit), else [] (and says so); [] for priority 0."""
+    if priority <= 0:
+        return []
+    prefix = ['chrt', '-f', str(priority)]
+    try:
+        allowed = subprocess.run([*prefix, 'true'], capture_output=True).returncode == 0
+    except FileNotFoundError:
+        allowed = False
+    if not allowed:
+        print(f'SCHED_FIFO {priority} refused here (chrt missing, or no CAP_SYS_NICE or rtprio limit): '
+              'every node at normal priority')
+    return prefix if allowed else []
+
+
+def suite_run(config, logs, env, goal, realtime=()):
+    """The four nodes and the relay for WINDOW s after a warm-up: the figures of one run.  realtime: the command
+    prefix (chrt) that REALTIME_NODES and the relay run under."""
+    procs = {**start_nodes([node for node in SUITE if node[1] not in REALTIME_NODES], config, logs, env),
+             **start_nodes([node for node in SUITE if node[1] in REALTIME_NODES], config, logs, env, prefix=realtime)}
+    procs['relay'] = subprocess.Popen([*realtime, sys.executable, os.path.join(ROOT, 'bench', 'relay_node.py')],
                                       env=env, start_new_session=True)
     probe = Probe()
     try:
@@ -159,6 +183,13 @@ def print_table(run, idle_jitter):
 
 
 def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--runs', type=int, default=5, help='suite runs in a row (the ratio targets hold in each)')
+    parser.add_argument('--realtime', type=int, default=REALTIME, metavar='PRIORITY',
+                        help=f'SCHED_FIFO priority of safety_filter, sim_plant and the relay alike (chrt; default '
+                             f'{REALTIME}); 0: normal priority')
+    args = parser.parse_args()
+    realtime = realtime_prefix(args.realtime)
     env = dict(sourced_environment(os.path.join(ROOT, 'install')), ROS_DOMAIN_ID=str(DOMAIN))
     logs = os.path.join(ROOT, 'out', 'bench_nodes')
     os.makedirs(logs, exist_ok=True)
@@ -168,7 +199,8 @@ def main():
     goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = 27.0, 27.0, 27.0
 
     # Idle machine: the filter and the map alone (no state: it sends hover every tick).
-    procs = start_nodes([('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter')], config, logs, env)
+    procs = {**start_nodes([('lcbf_ros', 'map_server')], config, logs, env),
+             **start_nodes([('lcbf_ros', 'safety_filter')], config, logs, env, prefix=realtime)}
     probe = Probe()
     try:
         probe.spin(4.0)
@@ -179,9 +211,9 @@ def main():
         probe.close()
         stop_nodes(procs)
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--runs', type=int, default=5, help='suite runs in a row (the ratio targets hold in each)')
-    runs = [suite_run(config, logs, env, goal) for _ in range(parser.parse_args().runs)]
+    runs = [suite_run(config, logs, env, goal, realtime) for _ in range(args.runs)]
+    print(f"scheduling: safety_filter, sim_plant and the relay {' '.join(realtime) or 'at normal priority'}, "
+          "the other nodes and the probe at normal priority")
     for i, run in enumerate(runs):
         print(f"run {i + 1}: latency p50 {run['p50']:.2f} / p99 {run['p99']:.2f} ms, relay {run['r50']:.2f} / "
               f"{run['r99']:.2f} ms ({run['p50'] / run['r50']:.2f}x / {run['p99'] / run['r99']:.2f}x); CPU "
