@@ -130,11 +130,16 @@ def realtime_prefix(priority):
     return prefix if allowed else []
 
 
+def start(nodes, config, logs, env, realtime):
+    """start_nodes, those of REALTIME_NODES under the command prefix `realtime` (chrt)."""
+    return {**start_nodes([node for node in nodes if node[1] not in REALTIME_NODES], config, logs, env),
+            **start_nodes([node for node in nodes if node[1] in REALTIME_NODES], config, logs, env, prefix=realtime)}
+
+
 def suite_run(config, logs, env, goal, realtime=()):
     """The four nodes and the relay for WINDOW s after a warm-up: the figures of one run.  realtime: the command
     prefix (chrt) that REALTIME_NODES and the relay run under."""
-    procs = {**start_nodes([node for node in SUITE if node[1] not in REALTIME_NODES], config, logs, env),
-             **start_nodes([node for node in SUITE if node[1] in REALTIME_NODES], config, logs, env, prefix=realtime)}
+    procs = start(SUITE, config, logs, env, realtime)
     procs['relay'] = subprocess.Popen([*realtime, sys.executable, os.path.join(ROOT, 'bench', 'relay_node.py')],
                                       env=env, start_new_session=True)
     probe = Probe()
@@ -199,8 +204,7 @@ def main():
     goal.pose.position.x, goal.pose.position.y, goal.pose.position.z = 27.0, 27.0, 27.0
 
     # Idle machine: the filter and the map alone (no state: it sends hover every tick).
-    procs = {**start_nodes([('lcbf_ros', 'map_server')], config, logs, env),
-             **start_nodes([('lcbf_ros', 'safety_filter')], config, logs, env, prefix=realtime)}
+    procs = start([('lcbf_ros', 'map_server'), ('lcbf_ros', 'safety_filter')], config, logs, env, realtime)
     probe = Probe()
     try:
         probe.spin(4.0)
