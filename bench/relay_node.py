@@ -4,12 +4,12 @@ into a stamped command.
 It subscribes to what safety_filter does (/odom and /cmd/nominal best effort, depth 1; map/obstacles latched;
 map/moving; /swarm/bodies, where it hears the filter's body), ticks a timer at 100 Hz, sends a body (a cube and
 an arrow, on /bench/relay_bodies) from a timer at body_period's 20 Hz as the filter does, and for each /odom
-publishes a Vector3Stamped with the same stamp on
-/bench/relay and a JointState of as many fields as safety_filter/state on /bench/relay_state; every 10th a
-one-marker MarkerArray (safety_filter/level_set's rate) and every 100th a DiagnosticArray (/diagnostics', 1 Hz).
-So the latency and CPU it costs are rclpy and DDS alone for the same entities and the same messages, measured
-in the same run as the filter (and spun by the same loop as every node of the suite): an executor's wait
-costs in proportion to the entities it waits on.
+(at most one per half period, as the filter's on_odom: a burst of odoms after a stall sends one) publishes a
+Vector3Stamped with the same stamp on /bench/relay and a JointState of as many fields as safety_filter/state on
+/bench/relay_state; every 10th a one-marker MarkerArray (safety_filter/level_set's rate) and every 100th a
+DiagnosticArray (/diagnostics', 1 Hz).  So the latency and CPU it costs are rclpy and DDS alone for the same
+entities and the same messages, measured in the same run as the filter (and spun by the same loop as every node
+of the suite): an executor's wait costs in proportion to the entities it waits on.
 """
 import sys
 
@@ -26,6 +26,8 @@ from lcbf_ros.qos import BODIES, LATCHED, NEWEST, STREAM
 from lcbf_ros.safety_filter_node import STATE_FIELDS
 from lcbf_ros.spin import spin_node
 
+PERIOD = 0.01        # s: the filter's
+
 
 def relay_node():
     node = rclpy.create_node('bench_relay')
@@ -33,9 +35,13 @@ def relay_node():
     state_pub = node.create_publisher(JointState, '/bench/relay_state', STREAM)
     marker_pub = node.create_publisher(MarkerArray, '/bench/relay_level_set', STREAM)
     diag_pub = node.create_publisher(DiagnosticArray, '/bench/relay_diagnostics', 10)
-    latest, count = {}, [0]
+    latest, count, last = {}, [0], [-1.0]
 
     def relay(msg):
+        now = node.get_clock().now().nanoseconds * 1e-9
+        if now - last[0] < 0.5 * PERIOD:
+            return
+        last[0] = now
         out = Vector3Stamped()
         out.header.stamp = msg.header.stamp
         pub.publish(out)
@@ -57,7 +63,7 @@ def relay_node():
     node.create_subscription(MarkerArray, '/swarm/bodies', lambda m: latest.update(bodies=m), BODIES)
     body_pub = node.create_publisher(MarkerArray, '/bench/relay_bodies', STREAM)
     body = body_to_markers(3, '/bench_relay', [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], 0.4, Time())
-    node.create_timer(0.01, lambda: None)
+    node.create_timer(PERIOD, lambda: None)
     node.create_timer(0.05, lambda: body_pub.publish(body))
     return node
 
