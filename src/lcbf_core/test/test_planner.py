@@ -10,7 +10,7 @@ from lcbf_core import CubeWorld, clf, models
 from lcbf_core.moving import STILL_SPEED, MovingCubes
 from lcbf_core.planner import NominalPlanner, OccupancyGrid, Route, arrival, astar, way_out, with_blocked
 from lcbf_core.planner.laws import CARROT_LEADS, carrot
-from lcbf_core.planner.route import segment_free
+from lcbf_core.planner.route import segment_clear, segment_free
 
 
 def bfs_length(blocked, start, goal):
@@ -163,6 +163,49 @@ def test_the_approach_settles_at_the_goal_where_the_bang_bang_orbits():
     assert distance <= 0.5 and speed <= 0.1, (distance, speed)
     distance, speed = fly(0.0)
     assert distance > 0.5 or speed > 0.1, (distance, speed)
+
+
+def test_a_robot_over_a_cubes_edge_goes_round_it_to_a_goal_beside_it():
+    """Over a cube's top, its goal beside the cube and within approach_radius (make swarm's map rows, moved: 13
+    robots there did not arrive, nor alone): the straight line to the goal cuts the cube's edge, so the planner
+    neither holds straight for the goal (the approach) nor puts the carrot behind the edge (the robot, within the
+    route's clearance of the cube, starts every chord blocked on the route's grid, where every chord passes).
+    Both pushed the robot at the edge, where the filter held it, 5 cm off, for good.  In closed loop with the
+    filter it now arrives, and not by that edge."""
+    from lcbf_core.factory import make_filter, make_planner
+    from lcbf_core.params import load_config
+    from lcbf_core.sim import run_scenario
+    config = load_config('config/uav3d_sim.yaml')
+    world = CubeWorld([[5.0, 5.0, 5.0]], [2.0], bounds=(np.zeros(3), np.full(3, 12.0)))      # faces at 4 and 6
+    start, goal = np.array([5.55, 5.9, 6.65]), np.array([6.9, 6.0, 5.5])
+    planner = make_planner(config, world, seed=0)
+    planner.set_goal(goal)
+    filt = make_filter(config, world)
+    result = run_scenario(planner.model, world, filt, planner, start, goal, 20.0, control_period=filt.switch_period)
+    assert result.reached_goal and not result.collided, result.summary()
+    assert result.min_clearance_m > 0.15, result.min_clearance_m           # 0.046 m, held there, before
+    planner = make_planner(config, world, seed=0)
+    planner.set_goal(goal)
+    assert planner.command(planner.model.equilibrium([5.97, 5.96, 6.22]), 0.0).status == 'following'  # held there
+
+
+def test_segment_clear_against_dense_sampling():
+    """segment_clear (5 cm samples, with half a step more) against the segment's distance to the cubes at 1 mm: a
+    segment it passes keeps the radius everywhere past its start's own stretch, and one that keeps the radius
+    and a step more everywhere passes."""
+    rng = np.random.default_rng(7)
+    seen = {True: 0, False: 0}
+    for _ in range(300):
+        world = CubeWorld(rng.uniform(0, 6, (3, 3)), rng.uniform(0.5, 2.0, 3), bounds=(np.zeros(3), np.full(3, 6.0)))
+        a, b = rng.uniform(0, 6, (2, 3))
+        dense = world.distance(a + np.linspace(0, 1, int(np.linalg.norm(b - a) / 1e-3) + 2)[:, None] * (b - a))
+        got = segment_clear(world, a, b, 0.2)
+        seen[got] += 1
+        if dense[0] > 0.25:                           # a starts clear: no start's stretch to leave
+            assert not got or dense.min() > 0.2
+        if dense.min() > 0.25:
+            assert got
+    assert min(seen.values()) >= 30, seen
 
 
 @pytest.mark.timing
@@ -447,9 +490,12 @@ def test_two_robots_hovering_side_by_side_go_on_and_do_not_hold_for_good():
             assert planner.command(x, 0.0).status == status, (here, velocity, own)
 
 
-def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clearance=0.0):
-    """laws.carrot's reference: every lead in turn, nearest first, until one fails."""
-    here = chosen = path.at(s)
+def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clearance=0.0, world=None,
+                   radius=0.0):
+    """laws.carrot's reference: every lead in turn, nearest first, until one fails; then back from the last that
+    passed to the first whose chord keeps `radius` from the cubes of `world`."""
+    here = path.at(s)
+    passed = [here]
     escaping = s < clear_from
     for lead in CARROT_LEADS[1:]:
         if escaping and s + lead > clear_from:
@@ -460,22 +506,24 @@ def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=Non
             break
         if moving is not None and not escaping and moving.distance(point[None])[0] <= clearance:
             break
-        chosen = point
+        passed.append(point)
         if s + lead >= path.length:
             break
-    return chosen
+    while len(passed) > 1 and world is not None and not segment_clear(world, here, passed[-1], radius):
+        passed.pop()
+    return passed[-1]
 
 
 @pytest.mark.parametrize('k', [2, 3])
 def test_the_carrot_tests_every_lead_at_once_as_one_by_one(k):
     """carrot (all leads in one pass) against carrot_by_lead, on random cluttered maps, routes, states, moving
     cubes and sweeps left: the same point every time, including routes that start in a blocked cell (leaving),
-    carrots cut short by a corner, the level set (also at exactly a lead's V), a cube or the sweep, routes
+    carrots cut short by a corner, a chord nearer a cube than the robot radius, the level set (also at exactly a lead's V), a cube or the sweep, routes
     shorter than the leads, and NaN states."""
     rng = np.random.default_rng(5)
     model = models.get('uav10' if k == 3 else 'planar_two_rotor')
     P = clf.lqr(model)
-    cut = {'level': 0, 'corner': 0, 'end': 0}
+    cut = {'level': 0, 'corner': 0, 'end': 0, 'chord': 0}
     for trial in range(500):
         world = CubeWorld(rng.uniform(0, 12, (12, k)), rng.uniform(0.5, 2.0, 12),
                           bounds=(np.zeros(k), np.full(k, 12.0)))
@@ -494,11 +542,13 @@ def test_the_carrot_tests_every_lead_at_once_as_one_by_one(k):
             level = 0.5 * y @ P @ y
         if trial % 7 == 3:    # a state gone NaN: what the lead-by-lead loop does with it
             x[k] = np.nan
-        args = (model, P, level, x, route, s, grid, rng.uniform(0, route.length + 1.0) * (trial % 4 == 0), moving, 0.7)
+        args = (model, P, level, x, route, s, grid, rng.uniform(0, route.length + 1.0) * (trial % 4 == 0), moving, 0.7,
+                *((world, 0.2) if trial % 3 != 1 else ()))
         got, want = carrot(*args), carrot_by_lead(*args)
         assert np.array_equal(got, want), (trial, got, want)
         lead = float(np.linalg.norm(want - route.at(s)))
         cut['end'] += bool(np.allclose(want, route.at(route.length)))
+        cut['chord'] += len(args) > 10 and not np.array_equal(want, carrot_by_lead(*args[:10]))
         cut['corner'] += 0.0 < lead < 5.9 and not segment_free(grid, route.at(s), route.at(s + lead + 0.2), True)
         y = x - model.equilibrium(route.at(s + lead + 0.2))
         cut['level'] += 0.0 < lead < 5.9 and 0.5 * y @ P @ y > args[2]

@@ -2,7 +2,7 @@
 (ours: the target it holds, from carrot())."""
 import numpy as np
 
-from .route import segments_free
+from .route import segment_clear, segments_free
 
 CARROT_LEADS = np.linspace(0.0, 6.0, 31)      # leads (m) tried for the carrot, nearest first
 
@@ -18,11 +18,14 @@ def bang_bang(model, route_points, goal, p, rng):
     return model.bang_bang(axis, 1 if delta[axis] >= 0 else -1, rng)
 
 
-def carrot(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clearance=0.0):
+def carrot(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clearance=0.0, world=None, radius=0.0):
     """The point of the route `path` farthest ahead of the robot's place s on it (arc length), up to 6 m, with
     V(x - x_eq(carrot)) = 0.5 y'Py within `level` and, all the way there, a chord from s that stays free on
     `grid` (as clear of the cubes as the route): the law toward it outruns neither the level set nor the
-    route's clearance at a corner.  Short of clear_from (the route leaves a moving cube's sweep there) it goes
+    route's clearance at a corner.  Of those, the farthest whose chord keeps `radius` from the cubes of `world`
+    (segment_clear): a robot within the route's clearance of a cube starts every chord blocked on `grid`, so
+    that every chord passes there, and a carrot behind the cube's corner would have the law push the robot into
+    it, where the filter holds it off for good.  Short of clear_from (the route leaves a moving cube's sweep there) it goes
     no farther, the way the route was planned; past it, it stops short of a moving cube within `clearance`.
     Every lead is tested at once; the carrot is the last of the leading run that passes (the nearest first)."""
     here = path.at(s)
@@ -44,4 +47,6 @@ def carrot(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clear
     if moving is not None and not escaping:
         passes &= ~(moving.distance(points) <= clearance)
     run = len(passes) if passes.all() else int(np.argmin(passes))
+    while run and world is not None and not segment_clear(world, here, points[run - 1], radius):
+        run -= 1
     return points[run - 1] if run else here

@@ -9,7 +9,7 @@ from ..moving import STILL_SPEED, MovingCubes
 from .grid import OccupancyGrid, with_blocked
 from .laws import bang_bang, carrot
 from .progress import ProgressMonitor
-from .route import Route, segment_free, shortcut
+from .route import Route, segment_clear, segment_free, shortcut
 from .search import astar, astar_diagonal
 from .sweeps import flight_clear, swept_cells, way_out
 
@@ -206,7 +206,7 @@ class NominalPlanner:
         if self.goal is None:
             return NominalCommand(self.hold(x, self._hold_point(p, p)), 'no_goal', False)
         to_goal = np.linalg.norm(p - self.goal)
-        if to_goal <= max(self.goal_tolerance, self.approach_radius):
+        if to_goal <= self.goal_tolerance or (to_goal <= self.approach_radius and self._goal_in_sight(p)):
             status = 'at_goal' if to_goal <= self.goal_tolerance else 'approach'
             return NominalCommand(self.hold(x, self._hold_point(self.goal, p)), status, False)
         if self.progress.retry(t):
@@ -242,8 +242,14 @@ class NominalPlanner:
             return NominalCommand(bang_bang(self.model, self.route_points, self.goal, p, self.rng), 'following',
                                   replanned)
         target = carrot(self.model, self.P, self.carrot_level, x, self.path, where[0], self.grid, self._clear_from,
-                        self.moving, self.robot_radius + self.plan_clearance)
+                        self.moving, self.robot_radius + self.plan_clearance, self.world, self.robot_radius)
         return NominalCommand(self.hold(x, target), 'following', replanned)
+
+    def _goal_in_sight(self, p):
+        """Whether the straight line from p to the goal keeps the robot radius from the cubes: else the approach's
+        straight hold would push the robot at a cube between the two, where the filter holds it off for good,
+        and the route goes on around."""
+        return segment_clear(self.world, p, self.goal, self.robot_radius)
 
     def _hold_point(self, point, p):
         """Where to hold instead of `point` (the goal, or p, where the robot is): `point`, unless a moving cube

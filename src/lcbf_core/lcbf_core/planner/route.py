@@ -18,6 +18,19 @@ def segment_free(grid, a, b, leaving=False):
     return not blocked.any()
 
 
+def segment_clear(world, a, b, radius, step=0.05):
+    """True when every point of the segment a-b (m) keeps `radius` from the cubes of `world`, exactly (not cell by
+    cell): sampled at `step` with step / 2 more (no point between two samples is nearer than that), the samples
+    at a's end within it not counted while each is farther than the one before (a robot already there moves
+    out along the segment, not past the cube)."""
+    steps = max(1, int(math.ceil(np.linalg.norm(b - a) / step)))
+    points = a + np.linspace(0.0, 1.0, steps + 1)[:, None] * (b - a)
+    d = world.distance(points, max_range=radius + step)
+    near = d <= radius + step / 2
+    leaving = near & np.r_[True, np.diff(d) > 0]
+    return not near[np.argmin(leaving) if not leaving.all() else len(d):].any()
+
+
 def segments_free(grid, a, ends):
     """segment_free(grid, a, b, leaving=True) for each b of ends (E, k), at once: the same samples (np.linspace's
     own arithmetic, i * (1 / steps) and the end exactly), so the same cells."""
