@@ -86,8 +86,9 @@ SECTIONS = {
               0.0, 10.0, read_only=True),
         Param('replan_distance', 1.0, 'replan when farther than this from the route (m)', 0.01, 100.0),
         Param('goal_tolerance', 0.5, 'within this distance the goal is reached (m)', 0.01, 100.0),
-        Param('approach_radius', 2.0, 'within this distance of the goal, the LQR hold at the goal instead of '
-              'the nominal along the route (m; 0: off)', 0.0, 100.0),
+        Param('approach_radius', 2.0, 'within this distance of the goal, and with the straight line to it clear of '
+              'the cubes by the robot radius, the LQR hold at the goal instead of the nominal along the route '
+              '(m; 0: off)', 0.0, 100.0),
         Param('nominal', 'path_following', "path_following (LQR toward a carrot on an any-angle route) or "
               "bang_bang (the paper's (21), (25) on a 4/6-connected route)",
               choices=('path_following', 'bang_bang'), read_only=True),

@@ -3,12 +3,14 @@
 nominal 'bang_bang' (the paper's): a 4/6-connected A* route, and the model's bang-bang input toward
 the next cell.  It is deliberately crude, as in the paper: full input along the next move, safety and
 convergence left to the filter.  It never brakes, so near the goal it orbits it (once for 66 s in a
-demo run) instead of settling: within `approach_radius` of the goal (our addition; 0 turns it off)
-it switches to the LQR hold at the goal, which brakes and converges.
+demo run) instead of settling: within `approach_radius` of the goal (our addition; 0 turns it off),
+once the straight line to the goal keeps the robot radius from the cubes, it switches to the LQR hold at the
+goal, which brakes and converges.
 
 nominal 'path_following' (the default of the nodes and lcbf-sim): an 8/26-connected A* route
 shortened by line of sight, and the CLF's own LQR law toward a carrot on the route, as far ahead as
-keeps V(x - x_eq(carrot)) <= carrot_level and the carrot in line of sight: the carrot's lead, and so
+keeps V(x - x_eq(carrot)) <= carrot_level and the carrot in line of sight (on the grid, and exactly clear of
+the cubes by the robot radius: segment_clear): the carrot's lead, and so
 the speed, is what the CLF's level set allows, and the law brakes by itself at the end of the route.
 
 Both: within `goal_tolerance` the goal counts as reached; with no route at plan_clearance the

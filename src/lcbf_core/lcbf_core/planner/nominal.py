@@ -27,8 +27,8 @@ class NominalPlanner:
     grid_cell (m); plan_clearance (m): extra inflation beyond the robot radius, so that routes avoid
     gaps too narrow for the filter to let the robot through at speed (halved down to 0 when no route
     exists at it); replan_distance: leave the route by more than this (m) and it replans;
-    approach_radius (m): within it, the LQR hold at the goal (status 'approach', and 'at_goal' within
-    goal_tolerance); seed: the generator of the random delta in (25); nominal: 'path_following' or
+    approach_radius (m): within it, with the goal in sight (_goal_in_sight), the LQR hold at the goal (status
+    'approach'; 'at_goal' within goal_tolerance); seed: the generator of the random delta in (25); nominal: 'path_following' or
     'bang_bang'; carrot_level: the CLF value at the carrot; stall_time (s, 0: off), stall_distance (m),
     max_stalls, stuck_retry (s, 0: never): the progress monitor.
     """
