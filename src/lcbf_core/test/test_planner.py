@@ -518,8 +518,8 @@ def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=Non
 def test_the_carrot_tests_every_lead_at_once_as_one_by_one(k):
     """carrot (all leads in one pass) against carrot_by_lead, on random cluttered maps, routes, states, moving
     cubes and sweeps left: the same point every time, including routes that start in a blocked cell (leaving),
-    carrots cut short by a corner, a chord nearer a cube than the robot radius, the level set (also at exactly a lead's V), a cube or the sweep, routes
-    shorter than the leads, and NaN states."""
+    carrots cut short by a corner, a chord nearer a cube than the robot radius, the level set (also at exactly a
+    lead's V), a cube or the sweep, routes shorter than the leads, and NaN states."""
     rng = np.random.default_rng(5)
     model = models.get('uav10' if k == 3 else 'planar_two_rotor')
     P = clf.lqr(model)

@@ -25,8 +25,9 @@ def carrot(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clear
     route's clearance at a corner.  Of those, the farthest whose chord keeps `radius` from the cubes of `world`
     (segment_clear): a robot within the route's clearance of a cube starts every chord blocked on `grid`, so
     that every chord passes there, and a carrot behind the cube's corner would have the law push the robot into
-    it, where the filter holds it off for good.  Short of clear_from (the route leaves a moving cube's sweep there) it goes
-    no farther, the way the route was planned; past it, it stops short of a moving cube within `clearance`.
+    it, where the filter holds it off for good.  Short of clear_from (the route leaves a moving cube's sweep
+    there) it goes no farther, the way the route was planned; past it, it stops short of a moving cube within
+    `clearance`.
     Every lead is tested at once; the carrot is the last of the leading run that passes (the nearest first)."""
     here = path.at(s)
     escaping = s < clear_from
