@@ -29,8 +29,8 @@ class NominalPlanner:
     exists at it); replan_distance: leave the route by more than this (m) and it replans;
     approach_radius (m): within it, with the goal in sight (_goal_in_sight), the LQR hold at the goal (status
     'approach'; 'at_goal' within goal_tolerance); seed: the generator of the random delta in (25); nominal:
-    'path_following' or 'bang_bang'; carrot_level: the CLF value at the carrot; stall_time (s, 0: off), stall_distance (m),
-    max_stalls, stuck_retry (s, 0: never): the progress monitor.
+    'path_following' or 'bang_bang'; carrot_level: the CLF value at the carrot; stall_time (s, 0: off),
+    stall_distance (m), max_stalls, stuck_retry (s, 0: never): the progress monitor.
     """
 
     RETRY_CALLS = 100      # after a failed search, calls before the next one (1 s at 100 Hz)
