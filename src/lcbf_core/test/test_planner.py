@@ -492,8 +492,8 @@ def test_two_robots_hovering_side_by_side_go_on_and_do_not_hold_for_good():
 
 def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clearance=0.0, world=None,
                    radius=0.0):
-    """laws.carrot's reference: every lead in turn, nearest first, until one fails; then back from the last that
-    passed to the first whose chord keeps `radius` from the cubes of `world`."""
+    """laws.carrot's reference: every lead in turn, nearest first, until one fails; then, from a blocked cell,
+    back from the last that passed to the first whose chord keeps `radius` from the cubes of `world`."""
     here = path.at(s)
     passed = [here]
     escaping = s < clear_from
@@ -509,7 +509,8 @@ def carrot_by_lead(model, P, level, x, path, s, grid, clear_from=0.0, moving=Non
         passed.append(point)
         if s + lead >= path.length:
             break
-    while len(passed) > 1 and world is not None and not segment_clear(world, here, passed[-1], radius):
+    while len(passed) > 1 and world is not None and grid.blocked[grid.cell_of(here)] \
+            and not segment_clear(world, here, passed[-1], radius):
         passed.pop()
     return passed[-1]
 
@@ -527,7 +528,7 @@ def test_the_carrot_tests_every_lead_at_once_as_one_by_one(k):
     for trial in range(500):
         world = CubeWorld(rng.uniform(0, 12, (12, k)), rng.uniform(0.5, 2.0, 12),
                           bounds=(np.zeros(k), np.full(k, 12.0)))
-        grid = OccupancyGrid(world, 0.5, 0.2)
+        grid = OccupancyGrid(world, 0.5, 0.7 if trial % 2 else 0.2)      # 0.7: a route's clearance, as planned
         route = Route(rng.uniform(0, 12, (rng.integers(1, 5), k)))
         s = rng.uniform(0, route.length + 1.0)
         if trial % 2:         # as A* routes are: through cell centres, samples on the cells' faces
@@ -543,7 +544,7 @@ def test_the_carrot_tests_every_lead_at_once_as_one_by_one(k):
         if trial % 7 == 3:    # a state gone NaN: what the lead-by-lead loop does with it
             x[k] = np.nan
         args = (model, P, level, x, route, s, grid, rng.uniform(0, route.length + 1.0) * (trial % 4 == 0), moving, 0.7,
-                *((world, 0.2) if trial % 3 != 1 else ()))
+                *((world, 0.3) if trial % 3 != 1 else ()))
         got, want = carrot(*args), carrot_by_lead(*args)
         assert np.array_equal(got, want), (trial, got, want)
         lead = float(np.linalg.norm(want - route.at(s)))

@@ -22,12 +22,12 @@ def carrot(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clear
     """The point of the route `path` farthest ahead of the robot's place s on it (arc length), up to 6 m, with
     V(x - x_eq(carrot)) = 0.5 y'Py within `level` and, all the way there, a chord from s that stays free on
     `grid` (as clear of the cubes as the route): the law toward it outruns neither the level set nor the
-    route's clearance at a corner.  Of those, the farthest whose chord keeps `radius` from the cubes of `world`
-    (segment_clear): a robot within the route's clearance of a cube starts every chord blocked on `grid`, so
-    that every chord passes there, and a carrot behind the cube's corner would have the law push the robot into
-    it, where the filter holds it off for good.  Short of clear_from (the route leaves a moving cube's sweep
-    there) it goes no farther, the way the route was planned; past it, it stops short of a moving cube within
-    `clearance`.
+    route's clearance at a corner.  From a place s in a blocked cell of `grid` (within the route's clearance of
+    a cube), where every chord starts blocked and so passes, the farthest of those whose chord keeps `radius`
+    from the cubes of `world` (segment_clear, exact; elsewhere the grid's chord at the route's clearance stands
+    for it): a carrot behind the cube's corner would have the law push the robot into it, where the filter
+    holds it off for good.  Short of clear_from (the route leaves a moving cube's sweep there) it goes no
+    farther, the way the route was planned; past it, it stops short of a moving cube within `clearance`.
     Every lead is tested at once; the carrot is the last of the leading run that passes (the nearest first)."""
     here = path.at(s)
     escaping = s < clear_from
@@ -48,6 +48,7 @@ def carrot(model, P, level, x, path, s, grid, clear_from=0.0, moving=None, clear
     if moving is not None and not escaping:
         passes &= ~(moving.distance(points) <= clearance)
     run = len(passes) if passes.all() else int(np.argmin(passes))
-    while run and world is not None and not segment_clear(world, here, points[run - 1], radius):
-        run -= 1
+    if world is not None and grid.blocked[grid.cell_of(here)]:
+        while run and not segment_clear(world, here, points[run - 1], radius):
+            run -= 1
     return points[run - 1] if run else here
