@@ -9,8 +9,8 @@ goal, which brakes and converges.
 
 nominal 'path_following' (the default of the nodes and lcbf-sim): an 8/26-connected A* route
 shortened by line of sight, and the CLF's own LQR law toward a carrot on the route, as far ahead as
-keeps V(x - x_eq(carrot)) <= carrot_level and the carrot in line of sight (on the grid, and exactly clear of
-the cubes by the robot radius: segment_clear): the carrot's lead, and so
+keeps V(x - x_eq(carrot)) <= carrot_level and the carrot in line of sight (on the grid, and from within the
+route's clearance of a cube exactly clear of the cubes by the robot radius: segment_clear): the carrot's lead, and so
 the speed, is what the CLF's level set allows, and the law brakes by itself at the end of the route.
 
 Both: within `goal_tolerance` the goal counts as reached; with no route at plan_clearance the
