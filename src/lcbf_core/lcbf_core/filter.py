@@ -36,6 +36,11 @@ FALLBACK_OUTSIDE = 'fallback_outside'
 INVALID_INPUT = 'invalid_input'
 
 
+def only_input(u, a):
+    """solve(beta) of (18) with the one input u: (u, whether a'u >= beta)."""
+    return lambda beta: (u, float(a @ u) >= beta)
+
+
 @dataclass
 class FilterOutput:
     """One step's result.
@@ -240,7 +245,12 @@ class LyapunovCBFFilter:
         D_static = self.cache.at(self.active) if found is None and self.moving is not None else None
         if D_static is not None and (D, D_rate) != (D_static, 0.0):
             # No input meets the moving cubes' condition: keep the static cubes' (the paper's guarantee) and let
-            # the nominal, which the planner routes out of the cubes' way, flee (docs/moving.md).
+            # the nominal, which the planner routes out of the cubes' way, flee (docs/moving.md).  A planner routes
+            # around only some robots (moving.robots): then the input nearest to meeting the moving condition, the
+            # box's largest Lg h u (qp: the least violating input), which meets the static (18) whenever any input
+            # does, as the two differ in beta alone (docs/swarm.md).
+            if self.moving.robots:
+                solve = only_input(solve(math.inf)[0], clf_at_x[2])
             found = self._enforce(x, q, D_static, 0.0, lambda: D_static, clf_at_x, solve)
             if found is not None:
                 found = found[0], math.nan, MOVING_INFEASIBLE

@@ -21,9 +21,12 @@ STILL_SPEED = 0.1
 
 
 class MovingCubes:
-    """N cubes: centres (N, k) at time `stamp` (s), edge lengths (N,), velocities (N, k) in m/s."""
+    """N cubes: centres (N, k) at time `stamp` (s), edge lengths (N,), velocities (N, k) in m/s.  robots: some are
+    other robots' bodies (swarm.Bodies), which a planner routes around only in part, so the nominal need not flee
+    them: where no input meets the moving condition the filter then flies the input nearest to meeting it."""
 
-    def __init__(self, centers, sizes, velocities, stamp=0.0):
+    def __init__(self, centers, sizes, velocities, stamp=0.0, robots=False):
+        self.robots = bool(robots)
         self.centers = np.atleast_2d(np.asarray(centers, float))
         self.sizes = np.asarray(sizes, float).reshape(-1)
         self.velocities = np.asarray(velocities, float).reshape(self.centers.shape)
@@ -283,7 +286,7 @@ def joined(*parts):
 def _joined(parts):
     stamp = max(p.stamp for p in parts)
     return MovingCubes(np.vstack([p.at(stamp) for p in parts]), np.concatenate([p.sizes for p in parts]),
-                       np.vstack([p.velocities for p in parts]), stamp)
+                       np.vstack([p.velocities for p in parts]), stamp, any(p.robots for p in parts))
 
 
 def frozen(world, moving):

@@ -77,7 +77,7 @@ class Bodies:
                 centres.append(centre), sizes.append(size + 2 * (speed * age + grow)), velocities.append(0 * velocity)
             else:
                 centres.append(centre + velocity * age), sizes.append(size + 2 * grow), velocities.append(velocity)
-        cubes = MovingCubes(np.array(centres), sizes, np.array(velocities), now) if centres else None
+        cubes = MovingCubes(np.array(centres), sizes, np.array(velocities), now, robots=True) if centres else None
         oldest = min((body[3] for body in bodies.values()), default=math.inf)
         # A stale body grows with time: rebuilt at every call (oldest -inf) while there is one.
         self._built[own, planner] = bodies, (oldest if now - oldest <= self.stale_after else -math.inf), cubes, grow

@@ -1,5 +1,6 @@
 """Several robots: the bodies they send each other, the swap's starts and goals, the swap flown (lcbf-sim --swarm)."""
 import csv
+import itertools
 import json
 import pathlib
 
@@ -7,8 +8,11 @@ import numpy as np
 import pytest
 
 from lcbf_core import CubeWorld, cli
-from lcbf_core.params import ConfigError
-from lcbf_core.swarm import STILL_SPEED, Bodies, separation, swap_points
+from lcbf_core.factory import make_filter
+from lcbf_core.maps import load_map
+from lcbf_core.moving import MovingCubes, joined
+from lcbf_core.params import ConfigError, load_config
+from lcbf_core.swarm import STILL_SPEED, Bodies, fly_swarm, separation, swap_points
 
 CONFIG = pathlib.Path(__file__).resolve().parents[3] / 'config'
 
@@ -20,6 +24,8 @@ def test_a_fresh_body_moves_on_and_a_stale_one_stays_and_grows():
     np.testing.assert_allclose(cubes.centers, [[1.2, 2.0, 3.0]])
     np.testing.assert_allclose(cubes.velocities, [[1.0, 0.0, 0.0]])
     assert cubes.stamp == 10.2 and cubes.sizes.tolist() == [0.4]
+    cube = MovingCubes([[0.0, 0.0, 0.0]], [1.0], [[1.0, 0.0, 0.0]], 10.2)       # robots, to the filter, when joined
+    assert cubes.robots and not cube.robots and joined(cube, cubes).robots and not joined(cube, cube.still()).robots
     assert bodies.stale(10.2) == [] and bodies.stale(11.0) == ['/a'] and bodies.stale(11.0, own='/a') == []
     cubes = bodies.cubes(12.0, own='/me')       # 2 s old: where it was last seen, grown by 1 m/s * 2 s a side
     np.testing.assert_allclose(cubes.centers, [[1.0, 2.0, 3.0]])
@@ -110,6 +116,39 @@ def test_three_robots_swap_through_each_other_without_touching(tmp_path):
     assert summary['min_separation_m'] <= sampled + 1e-4 and summary['min_separation_m'] >= sampled - 0.05
     assert {row['robot'] for row in rows} == {'0', '1', '2'}
     assert (out / 'trajectory.png').stat().st_size > 0 and (out / 'h.png').stat().st_size > 0
+
+
+@pytest.mark.parametrize('robots', [False, True])
+def test_with_no_input_meeting_a_robot_s_condition_the_filter_flies_the_least_violating_one(robots):
+    """A body closing in at 1 m/s on a hovering planar robot leaves no input meeting the moving condition.  A moving
+    cube's (robots False): the nominal, which meets the static cubes' condition (its planner routes around the
+    cube).  A robot's: the input of the box with the largest Lg h u, found against the box's corners."""
+    config = load_config(str(CONFIG / 'planar_sim.yaml'))
+    filt = make_filter(config, CubeWorld([[30.0, 30.0]], [1.0]))
+    model = filt.model
+    x = model.equilibrium(np.array([5.0, 5.0]))
+    filt.set_moving(MovingCubes([[5.6, 5.0]], [0.4], [[-1.0, 0.0]], 0.0, robots=robots))
+    out = filt.step(0.0, x, model.u_eq)
+    assert out.status == 'moving_infeasible'
+    if not robots:
+        np.testing.assert_array_equal(out.u, model.u_eq)
+        return
+    Lg_h = -(filt.P @ (x - filt.T @ (filt.active * filt.dq))) @ model.g(x)                  # h = D - V(x - Tq)
+    corners = np.array(list(itertools.product(*zip(model.u_min, model.u_max))))
+    assert Lg_h @ out.u == pytest.approx((corners @ Lg_h).max(), abs=1e-12)
+    assert not np.allclose(out.u, model.u_eq)
+
+
+def test_a_robot_keeps_off_one_its_planner_does_not_route_around():
+    """The planar swap of 8 robots, seed 14 (make swarm's one contact until 2026-12-25): /robot01 came down on
+    /robot02, which its planner does not route around (a later name, moving), while the robots near left its
+    filter no input meeting the moving condition: it flew its nominal within the static cubes' condition alone,
+    and touched /robot02 at 22.98 s.  Among robots the filter now flies the least violating input there."""
+    config = load_config(str(CONFIG / 'planar_sim.yaml'))
+    world = load_map(str(CONFIG / 'maps/arena_2d.yaml'))
+    starts, goals = swap_points(world, 8, config['sim_plant']['robot_radius'], seed=14)
+    summary = fly_swarm(config, world, starts, goals, 14, duration=24.0)[1].summary()
+    assert summary['robot_collisions'] == 0 and summary['min_separation_m'] > 0.1
 
 
 def test_the_swarm_refuses_what_it_does_not_fly(tmp_path, capsys):
