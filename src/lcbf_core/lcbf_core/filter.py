@@ -47,7 +47,8 @@ class FilterOutput:
 
     u (m,) the safe input; h = h_j(x) of the active CBF; q (k,) the active lattice point;
     status one of 'ok', 'hold_limited' ((18) can be met, the condition over the hold cannot: the LQR law),
-    'moving_infeasible' (no input meets the moving cubes' condition: u meets the static cubes' alone),
+    'moving_infeasible' (no input meets the moving cubes' condition: u meets the static cubes' alone; among
+    robots it is the least violating input),
     'fallback_infeasible', 'fallback_outside', 'invalid_input';
     n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 (the static cubes' D) at the last lattice
     search (the switch's, or search_ahead's after the step before);
