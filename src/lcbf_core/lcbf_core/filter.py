@@ -21,7 +21,7 @@ from .lattice import Lattice
 from .lead import Lead
 from .model_error import velocity_rows
 from .moving import MovingMargin
-from .qp import make_solver
+from .qp import make_solver, max_constraint_value
 from .sim import rk4_step
 
 HOLD_ITERATIONS = 4          # re-solves of (18) with a tightened constraint per step; then infeasible
@@ -36,9 +36,12 @@ FALLBACK_OUTSIDE = 'fallback_outside'
 INVALID_INPUT = 'invalid_input'
 
 
-def only_input(u, a):
-    """solve(beta) of (18) with the one input u: (u, whether a'u >= beta)."""
-    return lambda beta: (u, float(a @ u) >= beta)
+ROBOTS_SLACK = 1e-9          # of the range of Lg h u over the box: how far below its largest the robots' floor may be
+
+
+def floored(solve, floor):
+    """solve(beta) of (18) that asks for a'u >= floor at least."""
+    return lambda beta: solve(max(beta, floor))
 
 
 @dataclass
@@ -48,7 +51,7 @@ class FilterOutput:
     u (m,) the safe input; h = h_j(x) of the active CBF; q (k,) the active lattice point;
     status one of 'ok', 'hold_limited' ((18) can be met, the condition over the hold cannot: the LQR law),
     'moving_infeasible' (no input meets the moving cubes' condition: u meets the static cubes' alone; among
-    robots it is the least violating input),
+    robots it comes as near the moving one as the box allows, docs/swarm.md),
     'fallback_infeasible', 'fallback_outside', 'invalid_input';
     n_candidates: lattice points with V(x - Tq) < b and D(q) > 0 (the static cubes' D) at the last lattice
     search (the switch's, or search_ahead's after the step before);
@@ -247,11 +250,14 @@ class LyapunovCBFFilter:
         if D_static is not None and (D, D_rate) != (D_static, 0.0):
             # No input meets the moving cubes' condition: keep the static cubes' (the paper's guarantee) and let
             # the nominal, which the planner routes out of the cubes' way, flee (docs/moving.md).  A planner routes
-            # around only some robots (moving.robots): then the input nearest to meeting the moving condition, the
-            # box's largest Lg h u (qp: the least violating input), which meets the static (18) whenever any input
-            # does, as the two differ in beta alone (docs/swarm.md).
+            # around only some robots (moving.robots): then (18) asks for the moving condition's Lg h u as far as the
+            # box allows (the moving (18) itself when only its hold failed), a hair below the box's largest so that
+            # a rounding error's sign in Lg h picks no input; any input meeting that meets the static (18) whenever
+            # any input does, as the two differ in beta alone (docs/swarm.md).
             if self.moving.robots:
-                solve = only_input(solve(math.inf)[0], clf_at_x[2])
+                a, u_min, u_max = clf_at_x[2], self.model.u_min, self.model.u_max
+                top = max_constraint_value(a, u_min, u_max) - ROBOTS_SLACK * float(np.abs(a) @ (u_max - u_min))
+                solve = floored(solve, min(self._condition(D, D_rate, clf_at_x)[0], top))
             found = self._enforce(x, q, D_static, 0.0, lambda: D_static, clf_at_x, solve)
             if found is not None:
                 found = found[0], math.nan, MOVING_INFEASIBLE
@@ -272,16 +278,21 @@ class LyapunovCBFFilter:
         drift = self.model.f(x) if self.estimator.disturbance is None else self.model.f(x) + self.estimator.disturbance
         return self.lattice.V_at(x, q), float(Py @ drift), -(Py @ self.model.g(x)), noise, grad
 
+    def _condition(self, D, D_rate, clf_at_x):
+        """(beta, h, h_robust, Lf) of (18), a'u >= beta, for h = D - V(x - Tq) (10) with dD/dt = D_rate."""
+        V, LfV, _, noise, (dV_dv, _) = clf_at_x
+        h = D - V                                                           # (10)
+        Lf = D_rate - LfV                                                   # dD/dt: moving cubes (docs/moving.md)
+        h_robust = h - noise if self.noise_margin else h
+        return -self.gamma * h_robust - Lf + self.disturbance_bound * dV_dv, h, h_robust, Lf    # (18), |d| <= A
+
     def _enforce(self, x, q, D, D_rate, D_next, clf_at_x, solve):
         """(u, (18)'s residual, status) of (18) for h = D - V(x - Tq) (10) with dD/dt = D_rate, and of the hold with
         D_next() one switch period ahead; None when (18) or the hold leaves no input ('hold_limited' is the LQR
         law).  clf_at_x: _clf_at(x, q); solve(beta): (18) for the step's nominal and Lg h."""
-        V, LfV, a, noise, (dV_dv, dV_dp) = clf_at_x
-        h = D - V                                                           # (10)
-        Lf = D_rate - LfV                                                   # dD/dt: moving cubes (docs/moving.md)
-        h_robust = h - noise if self.noise_margin else h
+        a, (dV_dv, dV_dp) = clf_at_x[2], clf_at_x[4]
+        beta, h, h_robust, Lf = self._condition(D, D_rate, clf_at_x)
         A = self.disturbance_bound
-        beta = -self.gamma * h_robust - Lf + A * dV_dv                      # (18), robust to |d| <= A
         u, feasible = solve(beta)                                           # (18)
         if not feasible:
             return None

@@ -118,32 +118,38 @@ def test_three_robots_swap_through_each_other_without_touching(tmp_path):
     assert (out / 'trajectory.png').stat().st_size > 0 and (out / 'h.png').stat().st_size > 0
 
 
-@pytest.mark.parametrize('robots', [False, True])
-def test_with_no_input_meeting_a_robot_s_condition_the_filter_flies_the_least_violating_one(robots):
-    """A body closing in at 1 m/s on a hovering planar robot leaves no input meeting the moving condition.  A moving
-    cube's (robots False): the nominal, which meets the static cubes' condition (its planner routes around the
-    cube).  A robot's: the input of the box with the largest Lg h u, found against the box's corners."""
-    config = load_config(str(CONFIG / 'planar_sim.yaml'))
-    filt = make_filter(config, CubeWorld([[30.0, 30.0]], [1.0]))
-    model = filt.model
-    x = model.equilibrium(np.array([5.0, 5.0]))
-    filt.set_moving(MovingCubes([[5.6, 5.0]], [0.4], [[-1.0, 0.0]], 0.0, robots=robots))
-    out = filt.step(0.0, x, model.u_eq)
-    assert out.status == 'moving_infeasible'
-    if not robots:
-        np.testing.assert_array_equal(out.u, model.u_eq)
-        return
+@pytest.mark.parametrize('name', ['planar_sim', 'uav3d_sim'])
+def test_with_no_input_meeting_a_robot_s_condition_the_filter_comes_nearest_to_it(name):
+    """A body closing in at 1 m/s on a hovering robot leaves no input meeting the moving condition (over the hold).
+    A moving cube's: the nominal, which meets the static cubes' condition (the planner routes around the cube).  A
+    robot's: an input with a larger Lg h u than the nominal's, no larger than the box's corners allow, and on the
+    axes the body does not bear on (Lg h a rounding error there, of either sign) the nominal's."""
+    config = load_config(str(CONFIG / f'{name}.yaml'))
+    k = 2 if name == 'planar_sim' else 3
+    world = CubeWorld([[30.0] * k], [1.0], bounds=(np.zeros(k), np.full(k, 40.0)))
+    centre, velocity = np.full(k, 5.0), np.zeros(k)
+    centre[0], velocity[0] = 5.6, -1.0
+    out = {}
+    for robots in (False, True):
+        filt = make_filter(config, world)
+        model = filt.model
+        x = model.equilibrium(np.full(k, 5.0))
+        filt.set_moving(MovingCubes([centre], [0.4], [velocity], 0.0, robots=robots))
+        out[robots] = filt.step(0.0, x, model.u_eq)
+        assert out[robots].status == 'moving_infeasible'
+    np.testing.assert_array_equal(out[False].u, model.u_eq)
     Lg_h = -(filt.P @ (x - filt.T @ (filt.active * filt.dq))) @ model.g(x)                  # h = D - V(x - Tq)
     corners = np.array(list(itertools.product(*zip(model.u_min, model.u_max))))
-    assert Lg_h @ out.u == pytest.approx((corners @ Lg_h).max(), abs=1e-12)
-    assert not np.allclose(out.u, model.u_eq)
+    assert Lg_h @ model.u_eq < Lg_h @ out[True].u <= (corners @ Lg_h).max() + 1e-12
+    if k == 3:                 # uav10's input: the tilts about y and x, the thrust
+        assert out[True].u[1] == pytest.approx(0.0, abs=1e-9) and out[True].u[2] == pytest.approx(model.u_eq[2])
 
 
 def test_a_robot_keeps_off_one_its_planner_does_not_route_around():
     """The planar swap of 8 robots, seed 14 (make swarm's one contact until 2026-12-25): /robot01 came down on
     /robot02, which its planner does not route around (a later name, moving), while the robots near left its
     filter no input meeting the moving condition: it flew its nominal within the static cubes' condition alone,
-    and touched /robot02 at 22.98 s.  Among robots the filter now flies the least violating input there."""
+    and touched /robot02 at 22.98 s.  Among robots the filter now comes as near that condition as the box allows."""
     config = load_config(str(CONFIG / 'planar_sim.yaml'))
     world = load_map(str(CONFIG / 'maps/arena_2d.yaml'))
     starts, goals = swap_points(world, 8, config['sim_plant']['robot_radius'], seed=14)
