@@ -74,7 +74,7 @@ class MovingCubes:
                     mirrored = axes[list(flip)]
                     c[mirrored], v[mirrored] = 2 * face[i, mirrored] - c[mirrored], -v[mirrored]
                     centers.append(c[None]), velocities.append(v[None]), sizes.append(self.sizes[i:i + 1])
-        return MovingCubes(np.vstack(centers), np.concatenate(sizes), np.vstack(velocities), self.stamp)
+        return MovingCubes(np.vstack(centers), np.concatenate(sizes), np.vstack(velocities), self.stamp, self.robots)
 
     def swept(self, points, start, end, inflation=0.0):
         """Whether each point (P, k) lies within a cube grown by `inflation` on every side at some time in
@@ -94,11 +94,11 @@ class MovingCubes:
 
     def subset(self, index):
         """The cubes picked by `index` (a mask or indices)."""
-        return MovingCubes(self.centers[index], self.sizes[index], self.velocities[index], self.stamp)
+        return MovingCubes(self.centers[index], self.sizes[index], self.velocities[index], self.stamp, self.robots)
 
     def still(self):
         """The cubes where they are now, with no velocity: what the static filter's planner is told."""
-        return MovingCubes(self.centers, self.sizes, np.zeros_like(self.velocities), self.stamp)
+        return MovingCubes(self.centers, self.sizes, np.zeros_like(self.velocities), self.stamp, self.robots)
 
     def distance(self, points, t=None):
         """Euclidean distance (P,) from each point (P, k) to the nearest cube at time t (default stamp)."""

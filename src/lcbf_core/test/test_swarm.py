@@ -26,6 +26,7 @@ def test_a_fresh_body_moves_on_and_a_stale_one_stays_and_grows():
     assert cubes.stamp == 10.2 and cubes.sizes.tolist() == [0.4]
     cube = MovingCubes([[0.0, 0.0, 0.0]], [1.0], [[1.0, 0.0, 0.0]], 10.2)       # robots, to the filter, when joined
     assert cubes.robots and not cube.robots and joined(cube, cubes).robots and not joined(cube, cube.still()).robots
+    assert cubes.still().robots and cubes.subset([0]).robots and cubes.bounced((np.zeros(3), np.full(3, 9.0)), 1).robots
     assert bodies.stale(10.2) == [] and bodies.stale(11.0) == ['/a'] and bodies.stale(11.0, own='/a') == []
     cubes = bodies.cubes(12.0, own='/me')       # 2 s old: where it was last seen, grown by 1 m/s * 2 s a side
     np.testing.assert_allclose(cubes.centers, [[1.0, 2.0, 3.0]])
