@@ -712,7 +712,11 @@ def test_a_100000_cube_map_does_not_hold_up_the_commands(small_config, launch, d
     finally:
         if publisher is not None:
             publisher.send_signal(signal.SIGINT)
-            publisher.wait(10)
+            try:
+                publisher.wait(10)
+            except subprocess.TimeoutExpired:     # rclpy.spin deaf to SIGINT in C (a fresh clone's run): not a node
+                publisher.kill()
+                publisher.wait()
         probe.close()
 
 
